@@ -44,7 +44,8 @@ from .numbers import Precision, get_precision, to_float64
 from .options import RenderOptions
 from .scene import Draw, Scene
 from .stages.camera_to_clip import camera_to_clip, projection_matrix
-from .stages.clip import clip_point, clip_polygon, clip_segment, clip_segment_view_plane, outcodes
+from .stages.clip import (clip_point, clip_polygon, clip_polygon_exact, clip_segment, clip_segment_view_plane,
+                          outcodes)
 from .stages.clip_to_window import clip_to_window, divide, ndc_to_window
 from .stages.model_to_camera import model_to_camera, transform_matrix
 from .stages.rasterize_circle import midpoint_circle
@@ -158,6 +159,19 @@ class _Run:
         self.stage_in[stage] += n_in
         self.stage_out[stage] += n_out
         self.details.setdefault(stage, Counter()).update(details)
+
+    def _rescue(self, clip: np.ndarray, colors: np.ndarray, poly: np.ndarray, attrs: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """A polygon the float clip lost though no plane rejects all its vertices: clipped again in
+        exact arithmetic (renderer.stages.clip, module docstring); counted as clip detail ``rescued``
+        when that keeps it."""
+        if self.prec.dtype == object:
+            return poly, attrs
+        ex_poly, ex_attrs = clip_polygon_exact(clip, colors)
+        if len(ex_poly) >= 3:
+            self.count("clip", 0, 0, rescued=1)
+            return ex_poly, ex_attrs
+        return poly, attrs
 
     def emit(self, draw_index: int, kind: str, window: np.ndarray, frags: Fragments) -> None:
         pid = self.next_id
@@ -314,6 +328,8 @@ class _Run:
             return
         t = time.perf_counter()
         poly, attrs = (clip, colors) if kind == "inside" else clip_polygon(clip, colors)
+        if len(poly) < 3 and kind == "clip":
+            poly, attrs = self._rescue(clip, colors, poly, attrs)
         self.timings["clip"] += time.perf_counter() - t
         if len(poly) < 3:
             self.count("clip", 1, 0, clipped=1)
@@ -390,6 +406,13 @@ class _Run:
         n_clip = n_gone = 0
         if tris is not None and len(listed):
             cp, ca, cn = clip_batch.clip_polygons(clip[tris[listed]], colors[tris[listed]])
+            lost = np.nonzero(cn == 0)[0] if self.prec.dtype != object else ()
+            for k in lost:  # no plane rejects all its vertices: make sure rounding did not lose it
+                verts = tris[listed[k]]
+                poly, attrs = self._rescue(clip[verts], colors[verts], cp[k, :0], ca[k, :0])
+                if len(poly) >= 3:
+                    cp, ca = _fit(cp, len(poly)), _fit(ca, len(poly))
+                    cp[k, :len(poly)], ca[k, :len(poly)], cn[k] = poly, attrs, len(poly)
             ok = np.nonzero(cn)[0]
             n_gone = len(listed) - len(ok)
             n_clip = len(ok)
@@ -408,6 +431,8 @@ class _Run:
                 poly, attrs = clip[verts], colors[verts]
             else:
                 poly, attrs = clip_polygon(clip[verts], colors[verts])
+                if len(poly) < 3:
+                    poly, attrs = self._rescue(clip[verts], colors[verts], poly, attrs)
             if len(poly) < 3:
                 n_gone += 1
                 continue
@@ -653,6 +678,11 @@ def _front_facing(W: np.ndarray, front_face: str) -> np.ndarray:
         for k in np.nonzero(~sure)[0]:
             area[k] = _polygon_area2(W[k])
     return np.asarray(area > 0, bool) if front_face == "ccw" else np.asarray(area < 0, bool)
+
+
+def _fit(a: np.ndarray, v: int) -> np.ndarray:
+    """``a`` (P, V, C) padded with zeros to at least v vertices per row."""
+    return a if a.shape[1] >= v else np.concatenate([a, np.zeros((a.shape[0], v - a.shape[1], a.shape[2]), a.dtype)], 1)
 
 
 def _polygon_area2(window: np.ndarray) -> Any:

@@ -110,3 +110,31 @@ def test_view_plane_clip_of_seed_000_interpolates_colour_linearly():
     assert v1.tolist() == [1.0, 0.0]  # t_c = 1/2 where (1 - t) v0 + t v1 = (1, y_c)
     assert c1.tolist() == [0.5, 0.0, 0.5]  # c = (1 - t_c) c0 + t_c c1
     assert clip_segment_view_plane(np.array([1.5, 0.0]), np.array([2.0, 3.0]), np.zeros(1), np.zeros(1)) is None
+
+
+def test_a_window_covering_polygon_lost_to_float64_cancellation_is_rescued_exactly():
+    """At 1e24 window coordinates (the extremes suite's window-coords sweep) the float64 intersection
+    P_in + t (P_out - P_in) cancels: plain Sutherland-Hodgman loses a triangle around the whole window.
+    The pipeline clips such a polygon again in exact arithmetic, in the per-triangle and batched paths."""
+    from renderer import render
+    from renderer.options import make_options
+    from renderer.stages.clip import clip_polygon_exact
+
+    from conformance.scene_loader import parse_scene
+    from conformance.sweeps import SWEEPS
+
+    big = 1e24
+    win = np.array([[-big, -0.7 * big], [big, -0.6 * big], [0.1 * big, big]])  # window coordinates, 32x32
+    clip = np.concatenate([win / 16 - 1, np.full((3, 1), 0.0), np.ones((3, 1))], axis=1)
+    colors = np.ones((3, 4))
+    assert len(clip_polygon(clip, colors)[0]) < 3  # the float64 clip loses it
+    poly, _ = clip_polygon_exact(clip, colors)
+    assert poly.dtype == np.float64 and sorted(map(tuple, poly[:, :2].tolist())) == [(-1, -1), (-1, 1), (1, -1), (1, 1)]
+    scene = parse_scene(SWEEPS["window-coords"].scene_text(big, 0), "<window-coords 1e24>")
+    for batch in (False, True):
+        frame = render(scene, make_options("mesa", precision="float64"), batch=batch)
+        exact = render(scene, make_options("mesa", precision="exact"))
+        assert {p.source for p in frame.primitives} == {p.source for p in exact.primitives} == {0, 1, 2}
+        assert np.array_equal(frame.coverage, exact.coverage), batch
+        clip_stage = next(s for s in frame.stages if s.name == "clip")
+        assert clip_stage.details.get("rescued", 0) >= 1

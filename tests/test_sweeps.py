@@ -171,9 +171,9 @@ def test_resume_skips_finished_points_and_redoes_a_cut_one(runner, tmp_path):
     lines = text.rstrip("\n").split("\n")
     path.write_text("\n".join(lines[:-1]) + "\n" + lines[-1][:40])  # the last point cut short
     seen = []
-    recs = run_sweep(sweep, runner, tmp_path, points=3, precisions=("float64",), resume=True,
-                     on_point=lambda r: seen.append(r["value"]))
-    assert seen == [0.0] and [r["value"] for r in recs] == sweep.values(3)
+    summary = run_sweep(sweep, runner, tmp_path, points=3, precisions=("float64",), resume=True,
+                        on_point=lambda r: seen.append(r["value"]))
+    assert seen == [0.0] and summary.count == 3 and [row["value"] for row in summary.rows] == sweep.values(3)
     meta, again = read_records(path)
     assert meta["sweep"] == "sliver" and [r["value"] for r in again] == sweep.values(3)
 

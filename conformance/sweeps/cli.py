@@ -11,11 +11,12 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Iterable, Optional
 
 import typer
 
 from .generators import SWEEPS
+from .summary import SweepSummary
 
 ROOT = Path(__file__).resolve().parent.parent.parent
 SCENES = ROOT / "scenes" / "extremes"
@@ -50,8 +51,8 @@ def write_scenes(names: list[str], folder: Path, points: int | None, seed: int) 
     return out
 
 
-def exit_status(records: list[dict[str, Any]]) -> int:
-    statuses = {r["status"] for r in records}
+def exit_status(summaries: Iterable[SweepSummary]) -> int:
+    statuses = {st for s in summaries for st in s.statuses}
     if statuses & {"nonfinite", "crash", "timeout", "error"}:
         return 4
     if "mismatch" in statuses:
@@ -82,8 +83,9 @@ def sweep_cmd(
     from ..cli_run import parse_backends
     from ..run import BackendMissing, RunConfig, Runner
     from ..tolerance import LEVELS
-    from .charts import ordered, write_html
-    from .runner import run_sweep, summarize
+    from .charts import write_html
+    from .runner import run_sweep
+    from .summary import write_document
 
     names = _names(name)
     if not names:
@@ -132,8 +134,8 @@ def sweep_cmd(
             worst = "; ".join(bits)
         typer.echo(f"  {rec['sweep']:<20} {rec['label']:>12}  {rec['status']:<15} {worst}"[:220])
 
-    all_records: list[dict[str, Any]] = []
-    document: dict[str, Any] = {"meta": None, "sweeps": {}}
+    summaries: dict[str, SweepSummary] = {}
+    meta: Any = None
     pool = None
     if dask:
         from ..pool import DaskPool
@@ -145,35 +147,29 @@ def sweep_cmd(
         pool = LocalPool(jobs, config, None, task="sweep")
     try:
         with runner:
-            document["meta"] = runner.metadata()
+            meta = runner.metadata()
             if pool is not None:
                 runner.close()  # availability checked; every pool worker makes its own GL workers
             for n in names:
                 typer.echo(f"sweep {n}: {SWEEPS[n].description}")
-                recs = run_sweep(SWEEPS[n], runner, report, points, precs, seed, resume, timeout, on_point,
-                                 values=list(SWEEPS[n].highlights) if highlights else None, pool=pool)
-                recs = ordered(SWEEPS[n], recs)
-                all_records += recs
-                document["sweeps"][n] = {"summary": summarize(SWEEPS[n], recs), "points": recs}
+                summaries[n] = run_sweep(SWEEPS[n], runner, report, points, precs, seed, resume, timeout, on_point,
+                                         values=list(SWEEPS[n].highlights) if highlights else None, pool=pool)
     except KeyboardInterrupt:
         typer.echo(f"interrupted: finished points are in {report}/sweep-*.jsonl; continue with --resume", err=True)
         raise typer.Exit(130) from None
     finally:
         if pool is not None:
             pool.close()
-    page = write_html(report)
+    page = write_html(report, summaries)
     if json_out:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = json_out.with_suffix(json_out.suffix + ".tmp")
-        tmp.write_text(json.dumps(document, indent=1, allow_nan=False) + "\n")
-        tmp.replace(json_out)
-    for n, d in document["sweeps"].items():
-        s = d["summary"]
-        br = {m: {w: b[w]["first"] for w in ("coverage", "depth")} for m, b in s["breakdown"].items()}
-        k = s["gl_calibration"]["max_k"] if s["gl_calibration"] else None
-        typer.echo(f"{n:<20} {json.dumps(s['statuses'])}  first differs from exact: {json.dumps(br)}"
+        write_document(json_out, meta, summaries, report)
+    for n, s in summaries.items():
+        d = s.result()
+        br = {m: {w: b[w]["first"] for w in ("coverage", "depth")} for m, b in d["breakdown"].items()}
+        k = d["gl_calibration"]["max_k"] if d["gl_calibration"] else None
+        typer.echo(f"{n:<20} {json.dumps(d['statuses'])}  first differs from exact: {json.dumps(br)}"
                    + (f"  max depth k {k:.3f}" if k is not None else ""))
-    status = exit_status(all_records)
+    status = exit_status(summaries.values())
     typer.echo(f"report: {page}" + (f", {json_out}" if json_out else "") + f"; exit status {status}")
     sys.stdout.flush()
     raise typer.Exit(status)

@@ -60,11 +60,11 @@ from ..scene_loader import SceneError, parse_scene
 from ..tolerance import CODE, Observation, _Context, _depth_bound, compare, depth_terms, plane_roundoff, position_band
 from .diagnose import diagnose
 from .generators import Sweep, label
+from .summary import SweepSummary, index_file, iter_file, summarize_file
 
 PRECISIONS = ("float32", "float64", "exact")
 UNIT = 2.0 ** -24
 CALIBRATION_REST = 64  # units of 2^-24: see depth_calibration
-BAD = ("mismatch", "crash", "timeout", "error")
 
 
 # A GL backend that refuses the scene's projection with GL_INVALID_VALUE: Mesa converts glOrtho's and
@@ -371,45 +371,35 @@ def results_path(report: Path, name: str) -> Path:
 
 
 def read_records(path: Path) -> tuple[dict[str, Any] | None, list[dict[str, Any]]]:
-    """(meta, point records) of a sweep's JSON lines; a cut-short last line is ignored."""
-    meta, out = None, []
-    if not path.exists():
-        return meta, out
-    for line in path.read_text().splitlines():
-        if not line.strip():
-            continue
-        try:
-            obj = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if "meta" in obj:
-            meta = obj["meta"]
-        elif "sweep" in obj:
-            out.append(obj)
-    return meta, out
+    """(meta, point records) of a sweep's JSON lines, the last line of each point, in the order the
+    points first appear; a cut-short line is ignored. Holds every record: for a sweep of any size use
+    :mod:`.summary` (``index_file``, ``iter_file``, ``summarize_file``), which streams."""
+    meta, index = index_file(path)
+    return meta, list(iter_file(path, list(index), index)) if index else []
 
 
 def run_sweep(sweep: Sweep, runner: Runner, report: Path, points: int | None = None,
               precisions: tuple[str, ...] = PRECISIONS, seed: int = 0, resume: bool = False,
               timeout: float = 120.0,
               on_point: Callable[[dict[str, Any]], None] | None = None,
-              values: list[float] | None = None, pool: Any = None) -> list[dict[str, Any]]:
+              values: list[float] | None = None, pool: Any = None) -> SweepSummary:
     """Every point of ``sweep`` (``points`` of them, or exactly ``values``), appended to
     REPORT/sweep-NAME.jsonl as each ends; here, or on ``pool`` (a conformance.pool LocalPool or
-    DaskPool made with ``task="sweep"``), points handed out as workers free up."""
+    DaskPool made with ``task="sweep"``), points handed out as workers free up. Returns the summary
+    of the file (:func:`.summary.summarize_file`); no record is kept in memory once written."""
     report.mkdir(parents=True, exist_ok=True)
     path = results_path(report, sweep.name)
     values = list(values) if values is not None else sweep.values(points)
-    done: dict[str, dict[str, Any]] = {}
+    done: set[str] = set()
     if resume and path.exists():
         drop_truncated_tail(path)
-        _, old = read_records(path)
-        done = {r["key"]: r for r in old if r.get("seed") == seed and _covers(r, precisions)}
+        _, last = index_file(path)
+        _, good = index_file(path, keep=lambda r: r.get("seed") == seed and _covers(r, precisions))
+        done = {k for k, (_, at) in good.items() if last[k][1] == at}  # the point's last line is reusable
     else:
         meta = {"sweep": sweep.name, "parameter": sweep.parameter, "description": sweep.description,
                 "seed": seed, "precisions": list(precisions), "runner": runner.metadata()}
         path.write_text(json.dumps({"meta": meta}) + "\n")
-    records = [done[repr(v)] for v in values if repr(v) in done]
     todo = [v for v in values if repr(v) not in done]
     if pool is None:
         stream: Iterable[dict[str, Any]] = (run_point(sweep, v, runner, precisions, seed, timeout) for v in todo)
@@ -421,111 +411,10 @@ def run_sweep(sweep: Sweep, runner: Runner, report: Path, points: int | None = N
             f.write(json.dumps(rec) + "\n")
             f.flush()
             os.fsync(f.fileno())
-            records.append(rec)
             if on_point:
                 on_point(rec)
-    return records
+    return summarize_file(sweep, path)
 
 
 def _covers(rec: dict[str, Any], precisions: tuple[str, ...]) -> bool:
     return rec.get("status") == "rejected" or all(p in rec.get("modes", {}) for p in precisions)
-
-
-# --- what a sweep shows -----------------------------------------------------------------------
-
-def pair_names(records: list[dict[str, Any]]) -> list[str]:
-    seen: dict[str, None] = {}
-    for r in records:
-        for m in r.get("modes", {}).values():
-            for p in m.get("pairs", {}):
-                seen.setdefault(p, None)
-    return list(seen)
-
-
-def _breakdown(records: list[dict[str, Any]], differences: Callable[[dict[str, Any]], Any],
-               whats: tuple[str, ...]) -> dict[str, Any]:
-    """Per kind of difference: the first parameter value (records in sweep order) where any pixel
-    differs, and the largest count and its value. ``*_gt1`` kinds are reported under their stem."""
-    out: dict[str, Any] = {}
-    for what in whats:
-        first, worst = None, (0, None)
-        for r in records:
-            vx = differences(r)
-            if not vx:
-                continue
-            if vx[what] and first is None:
-                first = r["value"]
-            if vx[what] > worst[0]:
-                worst = (vx[what], r["value"])
-        out[what.removesuffix("_gt1")] = {"first": first, "max_pixels": worst[0], "at": worst[1]}
-    return out
-
-
-def summarize(sweep: Sweep, records: list[dict[str, Any]]) -> dict[str, Any]:
-    """Breakdown points, calibration, statuses, mismatches and non-finite values of one sweep."""
-    statuses: dict[str, int] = {}
-    for r in records:
-        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
-    rejected = [{"value": r["value"], "mode": "all", "message": r["message"]} for r in records
-                if r["status"] == "rejected"]
-    problems = []
-    for r in records:
-        for prec, m in r.get("modes", {}).items():
-            if m["status"] == "rejected":
-                rejected.append({"value": r["value"], "mode": prec, "message": m["message"]})
-                continue
-            if m["status"] != "ok":
-                problems.append({"value": r["value"], "mode": prec, "status": m["status"], "message": m.get("message", "")})
-                continue
-            for nf in m["nonfinite"]:
-                problems.append({"value": r["value"], "mode": prec, "status": "nonfinite", "message": nf})
-            for pair, p in m["pairs"].items():
-                if p["verdict"] in BAD or p["verdict"] in ("known-deviation", "gl-rejected"):
-                    problems.append({"value": r["value"], "mode": prec, "pair": pair, "status": p["verdict"],
-                                     "color": p["color"], "depth": p["depth"], "worst": p.get("worst", []),
-                                     "known_deviation": p.get("known_deviation")})
-            vx = m.get("vs_exact")
-            if vx and vx["verdict"] == "mismatch":
-                problems.append({"value": r["value"], "mode": prec, "pair": f"software[{prec}]-software[exact]",
-                                 "status": "mismatch", "color": vx["color_verdicts"], "depth": vx["depth_verdicts"],
-                                 "worst": vx.get("worst", [])})
-    # breakdown: the first value (benign to extreme) at which a mode's frame differs from exact
-    breakdown: dict[str, Any] = {}
-    precs = sorted({p for r in records for p in r.get("modes", {}) if p != "exact"})
-    for prec in precs:
-        breakdown[prec] = _breakdown(records, lambda r: r.get("modes", {}).get(prec, {}).get("vs_exact"),
-                                     ("coverage", "owner", "color", "depth"))
-    for gl in sorted({g for r in records for g in r.get("gl_vs_exact", {})}):
-        breakdown[f"{gl} (GL, float32)"] = _breakdown(records, lambda r: r.get("gl_vs_exact", {}).get(gl),
-                                                      ("coverage", "owner", "color_gt1", "depth_gt1"))
-    # first value at which each (mode, pair) stops being identical, and its worst tolerated count
-    tolerated: dict[str, Any] = {}
-    for r in records:
-        for prec, m in r.get("modes", {}).items():
-            for pair, p in m.get("pairs", {}).items():
-                key = f"{prec} {pair}"
-                t = tolerated.setdefault(key, {"first_non_identical": None, "vacuous_from": None, "max_band_px": 0.0})
-                if p["verdict"] != "identical" and t["first_non_identical"] is None:
-                    t["first_non_identical"] = r["value"]
-                if p.get("vacuous") and t["vacuous_from"] is None:
-                    t["vacuous_from"] = r["value"]
-                t["max_band_px"] = max(t["max_band_px"], p.get("band_px", 0.0))
-    calibration = None
-    for r in records:
-        for prec, m in r.get("modes", {}).items():
-            for pair, p in m.get("pairs", {}).items():
-                cal = p.get("calibration")
-                if cal and cal["max_k"] is not None and (calibration is None or cal["max_k"] > calibration["max_k"]):
-                    calibration = {**cal, "value": r["value"], "mode": prec, "pair": pair, "scene": r["scene"]}
-    gl_calibration = None
-    for r in records:
-        for prec, m in r.get("modes", {}).items():
-            for pair, p in m.get("pairs", {}).items():
-                cal = p.get("calibration")
-                if cal and cal["max_k"] is not None and ("moderngl" in pair or "osmesa" in pair) and (
-                        gl_calibration is None or cal["max_k"] > gl_calibration["max_k"]):
-                    gl_calibration = {**cal, "value": r["value"], "mode": prec, "pair": pair, "scene": r["scene"]}
-    return {"sweep": sweep.name, "parameter": sweep.parameter, "description": sweep.description,
-            "values": [r["value"] for r in records], "statuses": statuses, "rejected": rejected,
-            "problems": problems, "breakdown": breakdown, "tolerated": tolerated,
-            "calibration": calibration, "gl_calibration": gl_calibration}

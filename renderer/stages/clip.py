@@ -18,10 +18,21 @@ Points with w <= 0 never pass: -w <= x <= w needs w >= 0, and the one point
 with w = 0 that satisfies all six inequalities (the clip-space origin) is
 removed explicitly, so nothing reaches the divide with w <= 0 (the
 wrap-around problem of 003 §5.4.3).
+
+In floating point the intersection P_in + t (P_out - P_in) cancels when the
+vertices lie far outside the volume (|x| >> w): its error is about
+u (|P_in| + |P_out|), which at 1e24 window coordinates in float64 is larger
+than the clip volume itself, and Sutherland-Hodgman can then lose a polygon
+that covers the whole window (found by the extremes suite, window-coords).
+:func:`clip_polygon_exact` is the guard the pipeline applies: a polygon that
+the float clip leaves with fewer than 3 vertices although no plane rejects
+all its vertices (so it may be visible) is clipped again in exact rational
+arithmetic, from the same float inputs, and the result rounded back.
 """
 
 from __future__ import annotations
 
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
@@ -83,6 +94,16 @@ def clip_polygon(clip: np.ndarray, attrs: np.ndarray) -> tuple[np.ndarray, np.nd
     if len(poly) < 3:
         poly = poly[:0]
     return poly[:, :4], poly[:, 4:]
+
+
+def clip_polygon_exact(clip: np.ndarray, attrs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`clip_polygon` of float inputs in exact rational arithmetic, rounded back to their dtype
+    (the guard against a polygon lost to cancellation: see the module docstring)."""
+    def q(a: np.ndarray) -> np.ndarray:
+        return np.array([Fraction(float(x)) for x in np.asarray(a).ravel()], dtype=object).reshape(np.shape(a))
+
+    poly, at = clip_polygon(q(clip), q(attrs))
+    return poly.astype(np.float64).astype(clip.dtype), at.astype(np.float64).astype(attrs.dtype)
 
 
 def clip_segment(clip: np.ndarray, attrs: np.ndarray, planes: tuple[int, ...] = tuple(range(6))
