@@ -26,7 +26,7 @@ EXIT_MISSING = 3
 
 # dEQP's palette where it has one (missing magenta, unexpected red, partial yellow, correct grey)
 PALETTE = {
-    "identical": (64, 64, 64), "edge": (255, 255, 0), "tie": (255, 200, 0), "line": (0, 200, 255),
+    "identical": (64, 64, 64), "edge": (255, 255, 0), "clip": (255, 140, 200), "tie": (255, 200, 0), "line": (0, 200, 255),
     "point": (0, 120, 255), "color": (128, 128, 128), "depth": (0, 160, 0), "depth-order": (160, 255, 160),
     "mismatch": (255, 0, 0),
 }

@@ -100,6 +100,7 @@ class VertexError:
     scene: Scene | None = None
     vertices: list[tuple[int, tuple[int, ...]]] = field(default_factory=list)  # (draw, vertex indices)
     _exact: dict[int, bool] = field(default_factory=dict)
+    slab: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n_sources,) scale for w +- z_c
 
     def exact(self, source: int) -> bool:
         if self.scene is None or not 0 <= source < len(self.vertices):
@@ -108,6 +109,13 @@ class VertexError:
             draw, verts = self.vertices[source]
             self._exact[source] = all(chain_is_exact(self.scene, draw, v) for v in verts)
         return self._exact[source]
+
+    def slab_scale(self, source: int) -> float:
+        """The bound on the error of the near/far plane distances w_c +- z_c of ``source``'s vertices,
+        in units of u (0 when its chain is exact): see :func:`vertex_error`."""
+        if not 0 <= source < len(self.slab) or self.exact(source):
+            return 0.0
+        return float(self.slab[source])
 
     def xy_scale(self, source: int) -> float:
         """The x, y bound of ``source`` in units of u (0 when its chain is exact)."""
@@ -122,6 +130,13 @@ def vertex_error(scene: Scene) -> VertexError:
     Vertices behind the eye (w_c <= 0) are left out: they never reach the
     window; the vertices clipping makes lie between the others and inherit
     their bound (clipping itself is exact in x and y on llvmpipe, GL-RULES).
+
+    ``slab``: the near and far clip tests are the signs of d = w_c + z_c and
+    w_c - z_c ('Primitive Clipping'); each of z_c, w_c carries gamma_14 (A|p|)
+    and the sum one rounding more, so |fl(d) - d| <= gamma_14 ((A|p|)_z +
+    (A|p|)_w) + u (|z_c| + |w_c|), for every vertex, behind the eye too. A
+    point of the primitive is a convex combination of its vertices in clip
+    space, so its d errs by at most the largest of its vertices' bounds.
     """
     f64 = get_precision("float64")
     proj = projection_matrix(scene.projection, f64)
@@ -133,11 +148,13 @@ def vertex_error(scene: Scene) -> VertexError:
     g14 = 14.0 / (1 - 14.0 * U32)  # gamma_14 / u
     xy_out: list[float] = []
     z_out: list[float] = []
+    slab_out: list[float] = []
     where: list[tuple[int, tuple[int, ...]]] = []
     for d_index, draw in enumerate(scene.draws):
         if draw.primitive == "circle":
             xy_out.append(0.0)
             z_out.append(0.0)
+            slab_out.append(0.0)
             where.append((d_index, ()))
             continue
         model = transform_matrix(draw.model, f64)
@@ -154,13 +171,15 @@ def vertex_error(scene: Scene) -> VertexError:
         e_win = half * e_ndc + (2.0 / (1 - 2 * U32)) * (offset + np.abs(win))
         visible = w > 0
         e_win[~visible] = 0.0
+        e_slab = g14 * (absclip[:, 2] + absclip[:, 3]) + np.abs(clip[:, 2]) + np.abs(clip[:, 3])
         prims, _, _ = assemble(draw.primitive, len(p))
         for verts in prims:
             where.append((d_index, tuple(verts)))
             e = e_win[verts]
             xy_out.append(float(np.nan_to_num(e[:, :2].max(), posinf=1e300)))
             z_out.append(float(np.nan_to_num(e[:, 2].max(), posinf=1e300)))
-    return VertexError(np.array(xy_out), np.array(z_out), scene, where)
+            slab_out.append(float(np.nan_to_num(e_slab[verts].max(), posinf=1e300)))
+    return VertexError(np.array(xy_out), np.array(z_out), scene, where, slab=np.array(slab_out))
 
 
 def _f32(q: Fraction) -> bool:
@@ -238,6 +257,24 @@ def chain_is_exact(scene: Scene, draw: int, vertex: int) -> bool:
         if not (_f32(d) and _f32(half[i] * d) and _f32(half[i] * d + offset[i])):
             return False
     return True
+
+
+def exact_clip(scene: Scene, draw: int, vertices: tuple[int, ...]) -> np.ndarray:
+    """Clip coordinates (k, 4) of the vertices, computed exactly from the float64 inputs (P V M p
+    in rationals, 'Coordinate Transformations') and rounded once to float64."""
+    _, _, pmv = _exact_matrices(scene, draw)
+    out = []
+    for v in vertices:
+        pos = [Fraction(float(x)) for x in scene.draws[draw].positions[v]]
+        out.append([_as_float(c) for c in _matvec(pmv, pos)])
+    return np.array(out, np.float64).reshape(-1, 4)
+
+
+def _as_float(q: Fraction) -> float:
+    try:
+        return float(q)
+    except OverflowError:
+        return float("inf") if q > 0 else float("-inf")
 
 
 def triangle_conditioning(xy: np.ndarray) -> float:

@@ -35,6 +35,17 @@ Verdicts (colour, i.e. coverage and colour)
 ``point``  likewise for points, under the core square rule and, when the two
            sides use different rules or at ``spec``, the GL 2.1 legacy rule
            ('Point Rasterization').
+``clip``   coverage or the covering primitive differs and the pixel lies where
+           the near or far clip of a polygon one side drew there is decided by
+           rounding: the clip tests are the signs of d = w_c + z_c and w_c - z_c
+           ('Primitive Clipping'), and each side's d errs by at most E (its u
+           times :func:`conformance.error_bounds.vertex_error`'s slab scale); the
+           pixel centre is within r sqrt(2) of the polygon clipped with the near
+           and far planes moved out by E, and not deeper than r sqrt(2) inside
+           the one clipped with them moved in by E. Polygons only. This is what
+           lets a polygon that exact clipping removes appear on a float32 side
+           (glFrustum with near and far 1e-7 apart), and the near/far clip edge
+           move with the z error.
 ``color``  the same primitive covers the pixel on both sides and no channel
            differs by more than 1: the spec lets a float -> 8-bit conversion
            give either of the two nearest values (GL spec, 'Conversion from
@@ -66,10 +77,10 @@ from renderer.scene import Scene
 from renderer.stages.rasterize_lines import diamond_pixels, widen
 from renderer.stages.rasterize_points import point_pixels
 
-from .error_bounds import (DEPTH_K, U32, VertexError, depth_plane, triangle_conditioning, unit_roundoff,
-                           vertex_error)
+from .error_bounds import (DEPTH_K, U32, U64, VertexError, depth_plane, exact_clip, triangle_conditioning,
+                           unit_roundoff, vertex_error)
 
-VERDICTS = ("identical", "edge", "tie", "line", "point", "color", "depth", "depth-order", "mismatch")
+VERDICTS = ("identical", "edge", "tie", "line", "point", "clip", "color", "depth", "depth-order", "mismatch")
 CODE = {v: i for i, v in enumerate(VERDICTS)}
 LEVELS = ("implementation", "spec")
 SPEC_MIN_SUBPIXEL_BITS = 4  # GL spec, 'Polygon Rasterization' / implementation-dependent state table
@@ -80,6 +91,7 @@ LINE_TIE = 2.0 ** -12  # larger than the diamond rule's own nudge (2^-16), small
 RULES = {
     "identical": "same coverage, colour and depth",
     "edge": "pixel centre within the sub-pixel snapping + float band of an edge (GL spec 'Polygon Rasterization'; dEQP rounds vertices both ways)",
+    "clip": "pixel where the near/far clip of a polygon drawn there is decided by the float error of w +- z (GL spec 'Primitive Clipping'; conformance/error_bounds.py)",
     "tie": "pixel centre exactly on an edge, sides use different spec-legal ownership conventions (GL spec 'Polygon Rasterization')",
     "line": "a fragment a legal line rasterization may or may not produce (GL spec 'Basic Line Segment Rasterization')",
     "point": "a fragment a legal point rule may or may not produce (GL spec 'Point Rasterization'; GL 2.1 §3.3 legacy points)",
@@ -258,6 +270,7 @@ class _Context:
     level: str
     prims: dict[int, list[WindowPrimitive]]
     error: VertexError
+    slabs: dict[int, tuple[np.ndarray, np.ndarray] | None] = field(default_factory=dict)
 
     @property
     def float_z(self) -> np.ndarray:
@@ -265,6 +278,86 @@ class _Context:
 
     def band(self, source: int) -> float:
         return position_band(self.a, self.b, self.level, self.error.xy_scale(int(source)))
+
+    def slab(self, source: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """(outer, inner) window polygons of polygon ``source`` clipped with the near and far planes
+        moved out and in by the pair's error E of w +- z (the ``clip`` rule); None when the rule does not
+        apply (not a polygon, or E = 0). Computed once per source."""
+        if source not in self.slabs:
+            self.slabs[source] = _slab_polygons(self, source)
+        return self.slabs[source]
+
+
+def _clip_slab(clip: np.ndarray, offset: float) -> np.ndarray:
+    """Sutherland-Hodgman of one polygon (k, 4) against the six planes of 'Primitive Clipping' (in
+    the order of renderer.stages.clip), the near and far ones as w +- z + offset >= 0; points with
+    w <= 0 dropped. Float64; the rule's E covers its rounding (see _slab_polygons)."""
+    poly = clip
+    for axis, sign in ((0, 1), (0, -1), (1, 1), (1, -1), (2, 1), (2, -1)):
+        if len(poly) == 0:
+            break
+        d = poly[:, 3] + sign * poly[:, axis] + (offset if axis == 2 else 0.0)
+        out = []
+        for i in range(len(poly)):
+            j = (i + 1) % len(poly)
+            if d[i] >= 0:
+                out.append(poly[i])
+            if (d[i] >= 0) != (d[j] >= 0):
+                t = d[i] / (d[i] - d[j])
+                out.append(poly[i] + t * (poly[j] - poly[i]))
+        poly = np.array(out).reshape(-1, 4)
+    poly = poly[poly[:, 3] > 0] if len(poly) else poly
+    return poly if len(poly) >= 3 else poly[:0]
+
+
+def _slab_polygons(ctx: _Context, source: int) -> tuple[np.ndarray, np.ndarray] | None:
+    err = ctx.error
+    if not 0 <= source < len(err.vertices) or ctx.scene.draws[err.vertices[source][0]].primitive in (
+            "points", "lines", "line_strip", "line_loop", "circle"):
+        return None
+    e = (ctx.a.unit_roundoff + ctx.b.unit_roundoff) * err.slab_scale(source)
+    if not e > 0:
+        return None
+    draw, verts = err.vertices[source]
+    clip = exact_clip(ctx.scene, draw, verts)
+    if not np.isfinite(clip).all():
+        return None
+    e += 8 * U64 * float(np.abs(clip).max())  # the float64 clip-space arithmetic of _clip_slab itself
+    vp = ctx.scene.viewport
+    half = np.array([vp.width / 2, vp.height / 2])
+    origin = np.array([vp.x, vp.y]) + half
+
+    def window(offset: float) -> np.ndarray:
+        p = _clip_slab(clip, offset)
+        return p[:, :2] / p[:, 3:4] * half + origin  # 'Controlling the Viewport'
+
+    return window(e), window(-e)
+
+
+def _inside_convex(poly: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """Is each point inside (or on) the convex polygon (k, 2), of either orientation?"""
+    if len(poly) < 3:
+        return np.zeros(len(px), bool)
+    k = len(poly)
+    signs = []
+    for i in range(k):
+        a, b = poly[i], poly[(i + 1) % k]
+        signs.append((b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0]))
+    s = np.array(signs)
+    return (s >= 0).all(axis=0) | (s <= 0).all(axis=0)
+
+
+def _clip_uncertain(ctx: _Context, source: int, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
+    """The ``clip`` rule: is the coverage of polygon ``source`` at these centres decided by rounding of
+    the near/far clip tests (within r sqrt(2) of the outer slab polygon, not deeper inside the inner)?"""
+    slab = ctx.slab(source)
+    if slab is None:
+        return np.zeros(len(cx), bool)
+    outer, inner = slab
+    reach = ctx.band(source) * SQRT2
+    near_outer = _inside_convex(outer, cx, cy) | (_edge_distance(outer, cx, cy) <= reach if len(outer) else False)
+    deep_inner = _inside_convex(inner, cx, cy) & (_edge_distance(inner, cx, cy) > reach if len(inner) else False)
+    return near_outer & ~deep_inner
 
 
 def _classify_geometry(ctx: _Context, ys: np.ndarray, xs: np.ndarray, sa: np.ndarray, sb: np.ndarray,
@@ -303,6 +396,11 @@ def _classify_geometry(ctx: _Context, ys: np.ndarray, xs: np.ndarray, sa: np.nda
                 gl_y = h - 1 - ys[todo]
                 hit = np.array([(int(x), int(y)) in unsure for x, y in zip(xs[todo], gl_y)], dtype=bool)
                 out[todo[hit]] = CODE[prim.kind]
+    # clip: from the scene's own vertices, so it also covers a polygon the software clipped away entirely
+    for source in np.unique(np.concatenate([sa, sb])):
+        todo = np.nonzero(((sa == source) | (sb == source)) & (out == CODE["mismatch"]))[0]
+        if source >= 0 and len(todo):
+            out[todo[_clip_uncertain(ctx, int(source), cx[todo], cy[todo])]] = CODE["clip"]
 
 
 def plane_roundoff(a: Observation, b: Observation) -> float:

@@ -26,17 +26,14 @@ CONFORM = [sys.executable, "-m", "conformance.cli"]
 
 # Disagreements the tolerance model does not explain yet, each recognised by
 # conformance/sweeps/diagnose.py (a class per missing bound), with the sweeps where they occur.
-# They stay `mismatch`; test_no_mismatch_at_all (strict xfail) flips once all are resolved.
-OPEN_GAPS = {
-    # resolved in conformance/tolerance.py: "clear-depth" (a fragment failing against the stored
-    # depth it lies within the float bound of: depth-order), "color-gradient" (colour along a
-    # gradient over the position band: color), "line-tie" (exact diamond ties: line)
-    "clipped-away": "a primitive the exact geometry clips away entirely appears on the GL side through the "
-                    "z error of a near-degenerate glFrustum (projection-nf-gap)",
-    "clip-plane": "near/far clip edges move with the z error, not only the x, y band (projection-nf-gap)",
-    "lost-primitive": "the software's float64 clipper loses a window-covering triangle to cancellation at "
-                      "1e24 window coordinates (window-coords; exact keeps it): float64's breakdown point",
-}
+# None is left: the ones found are resolved in conformance/tolerance.py ("clear-depth": a fragment
+# failing against the stored depth it lies within the float bound of is depth-order;
+# "color-gradient": colour along a gradient over the position band is color; "line-tie": exact
+# diamond ties are line; "clipped-away" and "clip-plane": the near/far clip decided by the float
+# error of w +- z is clip) or in the renderer ("lost-primitive": float64 Sutherland-Hodgman losing
+# a window-covering triangle at 1e24 window coordinates, now clipped again exactly). A new kind
+# found by a sweep goes here, with its sweep, until the model explains it.
+OPEN_GAPS: dict[str, str] = {}
 
 
 @pytest.fixture(scope="module")
@@ -105,9 +102,9 @@ def test_every_disagreement_is_explained_known_or_an_open_gap(records):
     assert seen <= set(OPEN_GAPS)
 
 
-@pytest.mark.xfail(strict=True, reason="open tolerance-model gaps: " + "; ".join(OPEN_GAPS))
 def test_no_mismatch_at_all(records):
-    bad = [(n, r["key"]) for n, recs in records.items() for r in recs if r["status"] == "mismatch"]
+    bad = [(n, r["key"], mode, pair) for n, recs in records.items() for r in recs for mode, pair, p in _pairs(r)
+           if p["verdict"] == "mismatch"]
     assert not bad, bad
 
 
@@ -200,3 +197,58 @@ def test_known_deviation_mesa_projection_float_arguments(runner):
     osm = rec["backends"]["osmesa"]
     assert osm["status"] == "error" and "invalid value" in osm["message"] and "glOrtho" in osm["message"]
     assert {p["pair"]: p["verdict"] for p in rec["pairs"]}["software-moderngl"] in ("identical", "conforms")
+
+
+def test_gl_draws_a_triangle_exact_clipping_removes_and_the_clip_rule_explains_it(runner):
+    """glFrustum(.., 1, 1 + 1e-7) and a triangle half the gap beyond far: exact clipping removes it,
+    llvmpipe (float32: its w - z_c errs by more than the gap) draws it, on both GL backends. Once a
+    `mismatch` the diagnosis called clipped-away; now the tolerance model's `clip` rule."""
+    from conformance import parse_scene
+
+    gap = 1e-7
+    z = -(1.0 + 1.5 * gap)
+    scene = parse_scene(f'''name = "beyond-far-gl"
+[framebuffer]
+width = 16
+height = 16
+[projection]
+kind = "frustum"
+left = -0.5
+right = 0.5
+bottom = -0.5
+top = 0.5
+near = 1.0
+far = {1.0 + gap!r}
+[[draw]]
+primitive = "triangles"
+positions = [[-0.45, -0.45, {z!r}], [0.45, -0.45, {z!r}], [0.0, 0.45, {z!r}]]
+''')
+    saved = runner.config.options
+    try:
+        from renderer.options import make_options
+
+        runner.config.options = make_options("mesa", precision="exact")
+        rec, frames = runner.run_scene(scene)
+    finally:
+        runner.config.options = saved
+    assert not frames["software"].primitives
+    by = {p["pair"]: p for p in rec["pairs"]}
+    for gl in ("moderngl", "osmesa"):
+        drawn = int((frames[gl].ids >= 0).sum())
+        assert drawn > 50, gl
+        assert by[f"software-{gl}"]["verdict"] == "conforms" and by[f"software-{gl}"]["color"]["clip"] == drawn
+
+
+def test_every_point_of_every_sweep_is_explained(runner, tmp_path):
+    """The whole extremes suite (every sweep's default points, every precision, as `conform sweep all`
+    runs it): no mismatch, crash, timeout, error or non-finite value anywhere, software-vs-exact pairs
+    included; summarised by the streaming summary from the sweeps' JSON lines."""
+    bad = {}
+    for name, sweep in SWEEPS.items():
+        s = run_sweep(sweep, runner, tmp_path, None, timeout=300)
+        assert s.count == len(sweep.values()), name
+        d = s.result()
+        problems = {k: v for k, v in d["problem_counts"].items() if k not in ("known-deviation", "gl-rejected")}
+        if problems or set(d["statuses"]) - {"ok", "rejected", "gl-rejected"}:
+            bad[name] = (d["statuses"], problems, d["problems"][:3])
+    assert not bad, json.dumps(bad, indent=1)[:4000]

@@ -184,3 +184,77 @@ def test_conditioning():
     assert triangle_conditioning(np.array([[0, 0], [1, 0], [0, 1]], float)) == 1.0
     assert triangle_conditioning(np.array([[0, 0], [1, 1], [2, 2 + 1e-6]], float)) > 1e6
     assert triangle_conditioning(np.array([[0, 0], [1, 0], [2, 0]], float)) == float("inf")
+
+
+def _beyond_far(gap: float, frac: float, depth_test: bool = False):
+    """glFrustum(-0.5, 0.5, -0.5, 0.5, 1, 1 + gap), one triangle at eye depth 1 + frac * gap (beyond far
+    for frac > 1)."""
+    z = -(1.0 + frac * gap)
+    return parse_scene(f'''name = "beyond-far"
+[framebuffer]
+width = 16
+height = 16
+[projection]
+kind = "frustum"
+left = -0.5
+right = 0.5
+bottom = -0.5
+top = 0.5
+near = 1.0
+far = {1.0 + gap!r}
+[state]
+depth_test = {str(depth_test).lower()}
+[[draw]]
+primitive = "triangles"
+positions = [[-0.45, -0.45, {z!r}], [0.45, -0.45, {z!r}], [0.0, 0.45, {z!r}]]
+''')
+
+
+@pytest.mark.parametrize("gap, verdict", [(1e-7, "conforms"), (1e-3, "mismatch"), (1.0, "mismatch")])
+def test_clip_rule_a_polygon_exact_clipping_removes_may_appear_only_within_the_z_error(gap, verdict):
+    """A side that draws a triangle lying 0.5 gap beyond the far plane (standing in: the same triangle
+    at the middle of the slab, rendered by the software): with near and far 1e-7 apart float32's error
+    of w - z_c is larger than the gap, so the far clip may keep it (``clip``); with a well-conditioned
+    frustum the same picture is a mismatch."""
+    scene = _beyond_far(gap, 1.5)
+    ref_frame, ref = _obs(scene, precision="exact")
+    assert not ref_frame.primitives  # exact clipping removes it
+    _, drawn = _obs(_beyond_far(gap, 0.5), gl=True)
+    assert (drawn.ids == 0).sum() > 40
+    cmp = compare(scene, ref_frame, ref, drawn)
+    assert cmp.verdict == verdict, cmp.counts()
+    if verdict == "conforms":
+        assert cmp.counts() == {"identical": int((drawn.ids < 0).sum()), "clip": int((drawn.ids == 0).sum())}
+
+
+def test_clip_rule_the_far_clip_edge_moves_with_the_z_error_and_no_further():
+    """A triangle crossing the far plane of glFrustum(.., 1, 1 + 1e-7): the side that clips it at a
+    moved far plane (the same triangle, shifted in depth by a fraction of the gap: its clip edge moves)
+    is explained as ``clip``; on a frustum whose slab is 1 wide the same shift is not."""
+    def crossing(gap, shift):
+        z0, z1 = -(1.0 + (0.2 + shift) * gap), -(1.0 + (1.8 + shift) * gap)
+        return parse_scene(f'''name = "crossing-far"
+[framebuffer]
+width = 16
+height = 16
+[projection]
+kind = "frustum"
+left = -0.5
+right = 0.5
+bottom = -0.5
+top = 0.5
+near = 1.0
+far = {1.0 + gap!r}
+[[draw]]
+primitive = "triangles"
+positions = [[-0.45, -0.45, {z0!r}], [0.45, -0.45, {z0!r}], [0.0, 0.45, {z1!r}]]
+''')
+    for gap, verdict in ((1e-7, "conforms"), (1.0, "mismatch")):
+        scene = crossing(gap, 0.0)
+        ref_frame, ref = _obs(scene, precision="exact")
+        _, moved = _obs(crossing(gap, 0.3), gl=True)
+        cmp = compare(scene, ref_frame, ref, moved)
+        assert (ref.ids != moved.ids).sum() > 5
+        assert cmp.verdict == verdict, (gap, cmp.counts())
+        if verdict == "conforms":
+            assert cmp.counts().get("clip", 0) > 5

@@ -30,7 +30,7 @@ MODE_STYLE = {"float32": "-", "float64": "--", "exact": ":", "adaptive": (0, (5,
 MODE_MARKER = {"float32": "o", "float64": "s", "exact": "^", "adaptive": "D"}
 PAIR_COLOR = ["tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink"]
 EXACT_COLOR = {"coverage": "black", "owner": "tab:gray", "depth": "tab:olive"}
-VERDICT_ORDER = ("mismatch", "edge", "tie", "line", "point", "color", "depth-order")
+VERDICT_ORDER = ("mismatch", "edge", "clip", "tie", "line", "point", "color", "depth-order")
 
 
 def _x(s: SweepSummary) -> tuple[list[float], bool]:

@@ -509,7 +509,7 @@ def _nf_gap(gap: float, rng: np.random.Generator, name: str) -> tuple[str, str]:
 
 NF_GAP = Sweep("projection-nf-gap", "far - near", "glFrustum with near and far 1 .. 1e-16 apart, then equal",
                lambda n: pick(_GAPS, n), _nf_gap, axis="index",
-    highlights=(1.0, 1e-6, 1e-7, 1e-9, 0.0))
+    highlights=(1.0, 1e-6, 1e-7, 1e-9, 1e-14, 0.0))
 
 
 SWEEPS: dict[str, Sweep] = {s.name: s for s in (FAR_NEAR, DEPTH_SEPARATION, DEPTH_NEAR_ONE, WINDOW_COORDS,
