@@ -41,15 +41,17 @@ primitive = "triangles"
 positions = [[8.501953125, 2.0, 0.0], [14.0, 2.0, 0.0], [8.501953125, 14.0, 0.0]]
 """
 
-# A surface at window depth 1 - 1e-8: below half a unit of 2^-24 from 1, so d24 stores 1 and
-# GL_LESS against the cleared 1.0 discards it; unquantized, 1 - 1e-8 < 1 passes.
-DEPTH_AT_ONE = "name = \"seeded-depth-at-one\"\n" + _ORTHO16 + """
+# A surface 1e-8 in front of the cleared depth 0.25 (window depth 0.24999999, eye z 0.50000002 on the
+# pixel grid): d24 stores both as round(0.25 (2^24 - 1)), so GL_LESS discards it; unquantized,
+# 0.24999999 < 0.25 passes. (Mid-range on purpose: next to the far plane, a float32 GL may also clip
+# such a surface, and the tolerance model's clip rule rightly allows either.)
+DEPTH_AT_CLEAR = "name = \"seeded-depth-at-clear\"\n" + _ORTHO16.replace("height = 16\n", "height = 16\nclear_depth = 0.25\n") + """
 [state]
 depth_test = true
 depth_func = "less"
 [[draw]]
 primitive = "triangles"
-positions = [[2.0, 2.0, -0.99999998], [14.0, 2.0, -0.99999998], [8.0, 14.0, -0.99999998]]
+positions = [[2.0, 2.0, 0.50000002], [14.0, 2.0, 0.50000002], [8.0, 14.0, 0.50000002]]
 """
 
 # Size-1 points on vertical pixel edges x = 2, 4, 6 (even) and 3, 5 (odd), and on centres.
@@ -186,8 +188,8 @@ BUGS: tuple[SeededBug, ...] = (
               "lines-diamond-exit", {"line_algorithm": "bresenham"}),
     SeededBug("dda-lines", "seed 002's DDA instead of the diamond-exit rule",
               "line-strip-perspective", {"line_algorithm": "dda"}),
-    SeededBug("depth-not-quantized", "depth compared unquantized: a surface at depth 1 - 1e-8 survives GL_LESS",
-              DEPTH_AT_ONE, {"depth_quantize": False}),
+    SeededBug("depth-not-quantized", "depth compared unquantized: a surface 1e-8 in front of the cleared depth 0.25 "
+              "survives GL_LESS", DEPTH_AT_CLEAR, {"depth_quantize": False}),
     SeededBug("affine-colour", "colour interpolated without perspective correction (1/w = 1)",
               "polygon-convex-hexagon", patch=(pipeline, "clip_to_window", _affine_colour)),
     SeededBug("first-provoking-vertex", "flat colour from the first vertex instead of GL's last",

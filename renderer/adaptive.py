@@ -1111,7 +1111,8 @@ class AdaptiveLines:
                 l2, rl2 = b_mul(dd[:, 1], rdd[:, 1], dd[:, 1], rdd[:, 1])
                 len2, rlen2 = b_add(l1, rl1, l2, rl2)
                 tv, rt = b_div(num, rnum, len2, rlen2)
-            tv = np.clip(tv, 0.0, 1.0)  # clamping is 1-Lipschitz: the radius stands
+            if opts.line_interpolation != "major-axis":  # major-axis extrapolates, as rasterize_segment
+                tv = np.clip(tv, 0.0, 1.0)  # clamping is 1-Lipschitz: the radius stands
             om, rom = b_sub(1.0, 0.0, tv, rt)
             za, rza = b_mul(om, rom, wv[fs, 0, 2], wr[fs, 0, 2])
             zb, rzb = b_mul(tv, rt, wv[fs, 1, 2], wr[fs, 1, 2])

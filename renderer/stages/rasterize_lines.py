@@ -24,7 +24,12 @@ Attributes: t = ((p - p_a) . (p_b - p_a)) / |p_b - p_a|^2 at the fragment
 centre, perspective-corrected with 1/w; depth linear in t (GL spec). With
 ``line_interpolation = "major-axis"`` t is measured along the major axis only,
 as llvmpipe does (lp_setup_line.c interpolates along the major axis;
-measured: this removes every colour and depth difference on lines).
+measured: this removes every colour and depth difference on lines), and t is
+not clamped to [0, 1] there: llvmpipe evaluates the attribute planes of its
+line quad at the fragment centre, which extrapolates past an endpoint when
+the centre lies beyond it along the major axis (a short segment of a strip;
+measured on the bench-lines scene: 44 mismatch pixels against llvmpipe with
+the clamp, 4 without, all 4 of coverage). The spec's projection t is clamped.
 
 Alternatives from seed 002 (``line_algorithm``): bresenham, dda, naive, on the
 integer pixel grid with both endpoints drawn (``rasterize_lines_seed``).
@@ -172,9 +177,7 @@ def rasterize_segment(xyz: np.ndarray, inv_w: np.ndarray, colors: np.ndarray, op
         t = prec.zeros(len(xs))
     elif opts.line_interpolation == "major-axis":  # llvmpipe: t along the major axis only
         m = 0 if abs(dd[0]) >= abs(dd[1]) else 1
-        t = ((cx, cy)[m] - pa[m]) / dd[m]
-        t = np.clip(t, prec.scalar(0), prec.scalar(1)) if not prec.is_exact else np.array(
-            [min(max(v, 0), 1) for v in t], dtype=object)
+        t = ((cx, cy)[m] - pa[m]) / dd[m]  # not clamped: llvmpipe extrapolates (see the module docstring)
     else:
         t = ((cx - pa[0]) * dd[0] + (cy - pa[1]) * dd[1]) / len2
         t = np.clip(t, prec.scalar(0), prec.scalar(1)) if not prec.is_exact else np.array(
