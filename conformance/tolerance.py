@@ -28,7 +28,11 @@ Verdicts (colour, i.e. coverage and colour)
            piglit's triangle-rasterization test does) and must be reproduced.
 ``line``   the pixel is one a legal line rasterization may or may not produce:
            at ``implementation``, in the diamond-exit set of the segment with
-           its endpoints moved within r but not in all of them; at ``spec``,
+           its endpoints moved within r but not in all of them, or (a side
+           being a GL backend) in llvmpipe's own rasterization of the segment
+           and not in one of those, or the other way round
+           (:mod:`conformance.llvmpipe_lines`: a legal rasterization within the
+           spec's one pixel, modelled from Mesa's lp_setup_line.c); at ``spec``,
            within one pixel of such a fragment (GL spec, 'Basic Line Segment
            Rasterization': within one pixel along the minor axis, counts within
            one; dEQP's 3x3 neighbourhood).
@@ -238,9 +242,10 @@ def _snapped(xy: np.ndarray, bits: int) -> np.ndarray:
 
 
 def _uncertain_pixels(prim: WindowPrimitive, rules: set[str], r: float, level: str, width: float,
-                      size: float, grids: tuple[int, ...] = ()) -> set[tuple[int, int]]:
+                      size: float, grids: tuple[int, ...] = (), llvmpipe: bool = False) -> set[tuple[int, int]]:
     """Pixels some legal variant produces and some other does not (a point or a line), around the
-    primitive's position and around its positions snapped to each side's grid."""
+    primitive's position and around its positions snapped to each side's grid; with ``llvmpipe``
+    (a side is a GL backend), llvmpipe's own line rasterization is one of the variants."""
     shifts = [np.array([0.0, 0.0])]
     if r > 0:
         shifts += [np.array([sx * r, sy * r]) for sx in (-1, 1) for sy in (-1, 1)]
@@ -251,6 +256,12 @@ def _uncertain_pixels(prim: WindowPrimitive, rules: set[str], r: float, level: s
         shifts += [np.array([sx * LINE_TIE, sy * LINE_TIE]) for sx in (-1, 1) for sy in (-1, 1)]
     bases = [prim.vertices[:, :2]] + [_snapped(prim.vertices[:, :2], b) for b in grids]
     sets = [_rule_pixels(prim.kind, base, rule, width, size, s) for base in bases for rule in rules for s in shifts]
+    if prim.kind == "line" and llvmpipe:
+        # the legal rasterization the GL side uses: llvmpipe's parallelogram (conformance/llvmpipe_lines.py)
+        from .llvmpipe_lines import line_pixels
+
+        v = prim.vertices[:, :2].astype(np.float64)
+        sets.append(line_pixels(v[0], v[1], width))
     possible = set().union(*sets)
     certain = set.intersection(*sets)
     if prim.kind == "line" and level == "spec":
@@ -392,7 +403,7 @@ def _classify_geometry(ctx: _Context, ys: np.ndarray, xs: np.ndarray, sa: np.nda
                     rules = {"core", "legacy"}
                 grids = tuple(sorted({o.subpixel_bits for o in (ctx.a, ctx.b) if o.subpixel_bits}))
                 unsure = _uncertain_pixels(prim, rules, r, ctx.level, st.line_width, st.point_size,
-                                           grids if prim.kind == "line" else ())
+                                           grids if prim.kind == "line" else (), ctx.a.is_gl or ctx.b.is_gl)
                 gl_y = h - 1 - ys[todo]
                 hit = np.array([(int(x), int(y)) in unsure for x, y in zip(xs[todo], gl_y)], dtype=bool)
                 out[todo[hit]] = CODE[prim.kind]
