@@ -63,18 +63,22 @@ def chart(s: SweepSummary, path: Path) -> Path:
     for ax in axes.ravel()[len(panels):]:
         ax.set_visible(False)
     nan = np.full(s.bins, np.nan)
+    mark = 0.4 if s.binned else 1.0  # a thousand bins: small marks, or the lines vanish under them
     for ax, (kind, verdict) in zip(axes.ravel(), panels):
         if kind == "exact":
             for mode in modes:
-                if mode == "exact":
+                if mode == "exact" or "exact" not in s.modes:
                     continue
                 for what, color in EXACT_COLOR.items():
                     ax.plot(xs, s.series.get(("exact", mode, what), nan), linestyle=MODE_STYLE[mode], color=color,
-                            marker=MODE_MARKER[mode], markersize=3, alpha=0.8,
+                            marker=MODE_MARKER[mode], markersize=3 * mark, alpha=0.8,
                             label=f"{mode} vs exact: {'covering primitive' if what == 'owner' else what}")
             for g, color in zip(sorted(s.gls), ("tab:red", "tab:cyan")):
                 ax.plot(xs, s.series.get(("gl", g), nan), "-.", color=color, marker="x", markersize=4,
                         alpha=0.8, label=f"{g} (GL) vs exact: coverage")
+            if "exact" not in s.modes:
+                ax.text(0.5, 0.5, "no exact frame in this sweep\n(add exact to --precisions)", ha="center",
+                        va="center", transform=ax.transAxes, fontsize=9, color="gray")
             ax.set_title("pixels that differ from the exact software frame", fontsize=9)
         else:
             for i, pair in enumerate(pairs):
@@ -83,7 +87,7 @@ def chart(s: SweepSummary, path: Path) -> Path:
                     ys = np.fmax(s.series.get(("pair", mode, pair, kind, verdict), nan),
                                  s.series.get(("ran", mode, pair), nan))
                     ax.plot(xs, ys, linestyle=MODE_STYLE[mode], color=PAIR_COLOR[i % len(PAIR_COLOR)],
-                            marker=MODE_MARKER[mode], markersize=3 + 1.5 * modes.index(mode), alpha=0.75,
+                            marker=MODE_MARKER[mode], markersize=(3 + 1.5 * modes.index(mode)) * mark, alpha=0.75,
                             markerfacecolor="none" if mode != "float32" else None, label=f"{mode} {pair}")
             ax.set_title(f"{'depth' if kind == 'depth' else 'colour'} verdict '{verdict}' (pixels"
                          + (", largest per bin" if s.binned else "") + ")", fontsize=9)
@@ -106,10 +110,10 @@ def chart(s: SweepSummary, path: Path) -> Path:
                 handles.append(h)
                 labels.append(lab)
     fig.legend(handles, labels, loc="lower center", ncol=4, fontsize=7, frameon=False)
-    binned = f" ({s.count} points in {s.bins} bins)" if s.binned else ""
-    fig.suptitle(f"sweep {sweep.name}: {sweep.description}{binned}", fontsize=10)
+    binned = f"\n{s.count} points in {s.bins} bins: each mark is the largest count of its bin" if s.binned else ""
+    fig.suptitle(f"sweep {sweep.name}: {sweep.description}{binned}", fontsize=10, wrap=True)
     rows_of_legend = math.ceil(len(labels) / 4)
-    fig.tight_layout(rect=(0, 0.025 * rows_of_legend + 0.02, 1, 0.97))
+    fig.tight_layout(rect=(0, 0.025 * rows_of_legend + 0.02, 1, 0.95 if s.binned else 0.97))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
     plt.close(fig)
