@@ -106,7 +106,12 @@ def sweep_task(config: Any, report: str | None, payload: tuple) -> dict[str, Any
     from .sweeps import SWEEPS
     from .sweeps.runner import run_point
 
+    from types import SimpleNamespace
+
+    from .backends.worker import _inject_fault
+
     name, value, precisions, seed, timeout = payload
+    _inject_fault("pool", SimpleNamespace(name=SWEEPS[name].scene_name(value)))  # tests only, as run_task
     return run_point(SWEEPS[name], value, _runner_for(config), tuple(precisions), seed, timeout)
 
 

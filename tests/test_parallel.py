@@ -91,3 +91,50 @@ def test_a_scene_that_kills_every_worker_is_a_crash_and_the_run_completes(tmp_pa
 def test_jobs_zero_means_one_per_core():
     assert default_jobs(0) == len(os.sched_getaffinity(0))
     assert default_jobs(3) == 3
+
+
+def _sweep_key(summary_path):
+    """What must not change with the number of workers in a sweep: every verdict and count per point."""
+    from conformance.sweeps.summary import index_file, iter_file
+
+    _, index = index_file(summary_path)
+    out = {}
+    for rec in iter_file(summary_path, sorted(index), index):
+        out[rec["key"]] = (rec["status"], {m: (v["status"], {p: (x["verdict"], x["color"], x["depth"])
+                                                              for p, x in v.get("pairs", {}).items()},
+                                               v.get("vs_exact", {}).get("total"))
+                                           for m, v in rec.get("modes", {}).items()})
+    return out
+
+
+def test_sweep_on_two_workers_and_on_dask_equals_the_serial_sweep(tmp_path):
+    """`conform sweep -j 2` and a sweep on a 2-worker Dask LocalCluster give the serial sweep's records;
+    a pool worker killed on one point costs that point once (retried, then identical)."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    from conformance.run import Runner
+    from conformance.sweeps import SWEEPS, run_sweep
+
+    sweep = SWEEPS["projection-nf-gap"]
+    args = dict(points=6, precisions=("float32", "exact"))
+    with Runner(RunConfig()) as runner:
+        run_sweep(sweep, runner, tmp_path / "serial", **args)
+        serial = _sweep_key(tmp_path / "serial" / f"sweep-{sweep.name}.jsonl")
+        victim = sweep.scene_name(sweep.values(6)[2])
+        os.environ["CONFORM_INJECT_FAULT"] = f"backend=pool;scene={victim};kind=kill;times=1;count={tmp_path / 'n'}"
+        pool = LocalPool(2, RunConfig(), None, task="sweep")
+        try:
+            s = run_sweep(sweep, runner, tmp_path / "pool", pool=pool, **args)
+        finally:
+            del os.environ["CONFORM_INJECT_FAULT"]
+            pool.close()
+        assert pool.retried == 1 and (tmp_path / "n").read_text() == "1" and s.count == 6
+        assert _sweep_key(tmp_path / "pool" / f"sweep-{sweep.name}.jsonl") == serial
+        with dask.config.set({"distributed.worker.daemon": False}), \
+                LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+                Client(cluster) as client:
+            dpool = DaskPool(client, RunConfig(), None, task="sweep")
+            run_sweep(sweep, runner, tmp_path / "dask", pool=dpool, **args)
+            dpool.close()
+        assert _sweep_key(tmp_path / "dask" / f"sweep-{sweep.name}.jsonl") == serial
