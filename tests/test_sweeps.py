@@ -146,6 +146,9 @@ def test_generators_are_seeded_and_reproducible():
     fn = SWEEPS["far-near"]
     assert fn.scene_text(1e4, 0) != fn.scene_text(1e4, 1)
     assert SWEEPS["model-coords"].values(3) == [1.0, 1e8, 1e16]
+    for name in ("far-near", "window-coords", "model-coords"):  # a 10 000-point sweep is 10 000 scenes
+        values = SWEEPS[name].values(10_000)
+        assert len(set(values)) == 10_000 and values == sorted(values), name
 
 
 def test_scene_files_in_scenes_extremes_are_current(tmp_path):

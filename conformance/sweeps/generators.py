@@ -101,14 +101,16 @@ RED, GREEN, BLUE, YELLOW, CYAN, MAGENTA, WHITE = ([1, 0, 0], [0, 1, 0], [0, 0, 1
 # --- parameter values ---------------------------------------------------------------------------
 
 def log_values(lo: float, hi: float, n: int) -> list[float]:
-    """n values from lo to hi, evenly spaced in log10, rounded to 3 significant digits (lo and hi kept)."""
+    """n distinct values from lo to hi, evenly spaced in log10, rounded to 3 significant digits, or to
+    as few more as keeps all n distinct (a sweep of 10 000 points needs 4 here); lo and hi kept."""
     if n <= 1:
         return [hi]
-    out = []
-    for e in np.linspace(math.log10(lo), math.log10(hi), n):
-        v = float(f"{10 ** e:.3g}")
-        out.append(v)
-    out[0], out[-1] = lo, hi
+    exps = np.linspace(math.log10(lo), math.log10(hi), n)
+    for digits in range(3, 18):
+        out = [float(f"{10 ** e:.{digits}g}") for e in exps]
+        out[0], out[-1] = lo, hi
+        if len(set(out)) == n:
+            break
     return out
 
 

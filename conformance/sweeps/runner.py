@@ -389,7 +389,7 @@ def run_sweep(sweep: Sweep, runner: Runner, report: Path, points: int | None = N
     of the file (:func:`.summary.summarize_file`); no record is kept in memory once written."""
     report.mkdir(parents=True, exist_ok=True)
     path = results_path(report, sweep.name)
-    values = list(values) if values is not None else sweep.values(points)
+    values = list(dict.fromkeys(values if values is not None else sweep.values(points)))  # each point once
     done: set[str] = set()
     if resume and path.exists():
         drop_truncated_tail(path)
