@@ -18,8 +18,11 @@ Verdicts (colour, i.e. coverage and colour)
            snapped to GL_SUBPIXEL_BITS; dEQP's verifier rounds the vertices
            both ways, GL-RULES): half a sub-pixel step 2^-(b+1) per snapping
            side that the other side does not reproduce exactly, plus each
-           side's float error (:mod:`conformance.error_bounds`). An edge moved
-           by r in x and y moves by at most r sqrt(2) along its normal.
+           side's float error (:mod:`conformance.error_bounds`); where both
+           snap to the same grid and that float error could carry a vertex
+           across a rounding boundary of the grid, one whole step 2^-b more
+           (the two sides' snapped positions then differ by a step). An edge
+           moved by r in x and y moves by at most r sqrt(2) along its normal.
 ``tie``    the centre lies exactly on an edge and the two sides use different
            ownership conventions, each spec-legal (the spec mandates none;
            'Polygon Rasterization': exactly one of two polygons sharing the
@@ -195,9 +198,26 @@ def same_grid(a: Observation, b: Observation, level: str) -> bool:
 
 
 def position_band(a: Observation, b: Observation, level: str, float_scale: float) -> float:
-    """r: how far the two sides' vertex positions may legally differ, in pixels (per axis)."""
+    """r: how far the two sides' vertex positions may legally differ, in pixels (per axis), before
+    snapping on a shared grid (which :meth:`_Context.band` adds where a rounding may flip)."""
     snap = 0.0 if same_grid(a, b, level) else _snap_band(a, level) + _snap_band(b, level)
     return snap + (a.unit_roundoff + b.unit_roundoff) * float_scale
+
+
+def _straddles(prims: list[WindowPrimitive], r: float, bits: int, rounding: str) -> bool:
+    """Could the two sides' snapped positions of some vertex differ? Both round to the same grid, but
+    their unsnapped positions differ by up to r: where x - r and x + r snap to different grid points,
+    one side may land a whole step 2^-bits from the other ('Polygon Rasterization': positions snapped to
+    GL_SUBPIXEL_BITS). Unknown geometry (no software primitive) could: True."""
+    from renderer.stages.rasterize_triangles import snap
+
+    if not prims:
+        return True
+    for prim in prims:
+        xy = np.asarray(prim.vertices[:, :2], np.float64)
+        if (snap(xy - r, bits, rounding) != snap(xy + r, bits, rounding)).any():
+            return True
+    return False
 
 
 # --- geometry ---------------------------------------------------------------------------------
@@ -282,13 +302,24 @@ class _Context:
     prims: dict[int, list[WindowPrimitive]]
     error: VertexError
     slabs: dict[int, tuple[np.ndarray, np.ndarray] | None] = field(default_factory=dict)
+    bands: dict[int, float] = field(default_factory=dict)
 
     @property
     def float_z(self) -> np.ndarray:
         return self.error.z
 
     def band(self, source: int) -> float:
-        return position_band(self.a, self.b, self.level, self.error.xy_scale(int(source)))
+        """r of primitive ``source`` (see position_band), plus one whole snap step where both sides snap
+        to the same grid and a vertex's float band straddles a rounding boundary of that grid (cached)."""
+        source = int(source)
+        if source not in self.bands:
+            scale = self.error.xy_scale(source)
+            r = position_band(self.a, self.b, self.level, scale)
+            if scale > 0 and same_grid(self.a, self.b, self.level) and _straddles(
+                    self.prims.get(source, []), r, int(self.a.subpixel_bits or 0), self.a.snap_rounding):
+                r += 2.0 ** -int(self.a.subpixel_bits or 0)
+            self.bands[source] = r
+        return self.bands[source]
 
     def slab(self, source: int) -> tuple[np.ndarray, np.ndarray] | None:
         """(outer, inner) window polygons of polygon ``source`` clipped with the near and far planes

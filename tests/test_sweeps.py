@@ -255,3 +255,16 @@ def test_every_point_of_every_sweep_is_explained(runner, tmp_path):
         if problems or set(d["statuses"]) - {"ok", "rejected", "gl-rejected"}:
             bad[name] = (d["statuses"], problems, d["problems"][:3])
     assert not bad, json.dumps(bad, indent=1)[:4000]
+
+
+def test_a_float_error_that_flips_a_snap_rounding_is_an_edge(runner):
+    """Found by a 10 000-point far-near sweep (R = 16730, seed 0): the software (float64) and llvmpipe
+    snap to the same 1/256 grid, but a vertex's float32 error straddles a rounding boundary, so the
+    snapped vertices differ by a whole step and two pixels 0.0002 px from an edge change hands. The
+    band adds that step only where a vertex's float band straddles a boundary (tolerance.py)."""
+    rec = run_point(SWEEPS["far-near"], 16730.0, runner, precisions=("float64",))
+    pairs = rec["modes"]["float64"]["pairs"]
+    for gl in ("moderngl", "osmesa"):
+        p = pairs[f"software-{gl}"]
+        assert p["verdict"] == "conforms" and p["color"].get("edge", 0) == 2 and "mismatch" not in p["color"], p
+        assert 2.0 ** -8 < p["band_px"] < 2.0 ** -7

@@ -57,7 +57,7 @@ from renderer.scene import Scene
 from ..error_bounds import DEPTH_K, vertex_error
 from ..run import Runner, drop_truncated_tail
 from ..scene_loader import SceneError, parse_scene
-from ..tolerance import CODE, Observation, _Context, _depth_bound, compare, depth_terms, plane_roundoff, position_band
+from ..tolerance import CODE, Observation, _Context, _depth_bound, compare, depth_terms, plane_roundoff
 from .diagnose import diagnose
 from .generators import Sweep, label
 from .summary import SweepSummary, index_file, iter_file, summarize_file
@@ -176,10 +176,11 @@ def max_band(scene: Scene, geometry: Any, a: Observation, b: Observation, level:
              error: Any = None) -> float:
     """The largest position band r (pixels) of the pair over the primitives of the frame."""
     err = error if error is not None else vertex_error(scene)
-    r = 0.0
-    for s in {p.source for p in geometry.primitives}:
-        r = max(r, position_band(a, b, level, err.xy_scale(int(s))))
-    return float(r)
+    prims: dict[int, list[Any]] = {}
+    for p in geometry.primitives:
+        prims.setdefault(p.source, []).append(p)
+    ctx = _Context(scene, a, b, level, prims, err)
+    return float(max((ctx.band(s) for s in prims), default=0.0))
 
 
 def _planes(frame: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
