@@ -268,3 +268,12 @@ def test_a_float_error_that_flips_a_snap_rounding_is_an_edge(runner):
         p = pairs[f"software-{gl}"]
         assert p["verdict"] == "conforms" and p["color"].get("edge", 0) == 2 and "mismatch" not in p["color"], p
         assert 2.0 ** -8 < p["band_px"] < 2.0 ** -7
+
+
+def test_a_mismatch_against_the_exact_frame_makes_the_point_a_mismatch():
+    from conformance.sweeps.runner import _status
+
+    ok = {"status": "ok", "nonfinite": [], "pairs": {"software-moderngl": {"verdict": "conforms"}},
+          "vs_exact": {"verdict": "conforms"}}
+    assert _status({"float64": ok}) == "ok"
+    assert _status({"float64": {**ok, "vs_exact": {"verdict": "mismatch"}}}) == "mismatch"

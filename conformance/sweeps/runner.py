@@ -359,6 +359,8 @@ def _status(modes: dict[str, Any]) -> str:
             seen.add("nonfinite")
         for p in m["pairs"].values():
             seen.add(p["verdict"])
+        if (m.get("vs_exact") or {}).get("verdict") == "mismatch":  # the model fails software vs software
+            seen.add("mismatch")
     for s in ("nonfinite", "crash", "timeout", "error", "mismatch", "known-deviation", "gl-rejected"):
         if s in seen:
             return s
