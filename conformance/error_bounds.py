@@ -74,6 +74,7 @@ from renderer.stages.model_to_camera import transform_matrix
 U32 = 2.0 ** -24
 U64 = 2.0 ** -53
 K_TRANSFORM = 17  # roundings in the float32 vertex chain (see the module docstring)
+K_CLIP = 24       # 6 planes x 4 roundings of a clipped vertex, first order (see vertex_error)
 DEPTH_K = 18      # 2 sides x (7 kappa + 2) <= 2 x 9 kappa
 
 
@@ -101,6 +102,7 @@ class VertexError:
     vertices: list[tuple[int, tuple[int, ...]]] = field(default_factory=list)  # (draw, vertex indices)
     _exact: dict[int, bool] = field(default_factory=dict)
     slab: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n_sources,) scale for w +- z_c
+    clip_xy: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n_sources,) scale of clipping, px
 
     def exact(self, source: int) -> bool:
         if self.scene is None or not 0 <= source < len(self.vertices):
@@ -116,6 +118,13 @@ class VertexError:
         if not 0 <= source < len(self.slab) or self.exact(source):
             return 0.0
         return float(self.slab[source])
+
+    def clip_scale(self, source: int) -> float:
+        """The bound on how far a float Sutherland-Hodgman may move the window vertices it makes for
+        ``source``, in pixels per unit of u (0 when no vertex is outside the clip volume): see
+        :func:`vertex_error`. Not zeroed by an exact chain: the chain's positions are exact, clipping
+        them still rounds."""
+        return float(self.clip_xy[source]) if 0 <= source < len(self.clip_xy) else 0.0
 
     def xy_scale(self, source: int) -> float:
         """The x, y bound of ``source`` in units of u (0 when its chain is exact)."""
@@ -137,6 +146,21 @@ def vertex_error(scene: Scene) -> VertexError:
     (A|p|)_w) + u (|z_c| + |w_c|), for every vertex, behind the eye too. A
     point of the primitive is a convex combination of its vertices in clip
     space, so its d errs by at most the largest of its vertices' bounds.
+
+    ``clip_xy``: a primitive with a vertex outside the clip volume is clipped
+    ('Primitive Clipping'), which a side may do in its float arithmetic
+    (the software's float modes do, against all six planes). Every vertex
+    clipping makes is a convex combination of the primitive's vertices, so
+    every quantity it touches is bounded by M = max |clip coordinate|; per
+    plane, d = w +- c, d_in - d_out, t = d_in / (d_in - d_out) and
+    P_in + t (P_out - P_in) round 4 times, and the six planes compound: to
+    first order the new vertices err by K_CLIP u M = 24 u M in clip space, so
+    by 24 u M max(p_x, p_y) / (2 w_min) pixels after the divide, w_min the
+    smallest w of a vertex or of an intersection with the near plane. (A
+    first-order bound: an edge nearly parallel to a plane lets t err more,
+    but the vertex then slides along that edge, whose line it stays on.
+    Calibrated on the window-coords sweep, where clipping vertices 1.25e7
+    pixels away moved a float32 corner by 1 pixel, against 18 pixels per float32 side.)
     """
     f64 = get_precision("float64")
     proj = projection_matrix(scene.projection, f64)
@@ -149,12 +173,14 @@ def vertex_error(scene: Scene) -> VertexError:
     xy_out: list[float] = []
     z_out: list[float] = []
     slab_out: list[float] = []
+    clip_out: list[float] = []
     where: list[tuple[int, tuple[int, ...]]] = []
     for d_index, draw in enumerate(scene.draws):
         if draw.primitive == "circle":
             xy_out.append(0.0)
             z_out.append(0.0)
             slab_out.append(0.0)
+            clip_out.append(0.0)
             where.append((d_index, ()))
             continue
         model = transform_matrix(draw.model, f64)
@@ -168,6 +194,7 @@ def vertex_error(scene: Scene) -> VertexError:
             ndc = clip[:, :3] / w[:, None]
             e_ndc = g14 * (absclip[:, :3] + np.abs(ndc) * absclip[:, 3:4]) / np.abs(w)[:, None] + np.abs(ndc)
         win = half * ndc + offset
+        half_px = float(max(half[0], half[1]))
         e_win = half * e_ndc + (2.0 / (1 - 2 * U32)) * (offset + np.abs(win))
         visible = w > 0
         e_win[~visible] = 0.0
@@ -179,7 +206,32 @@ def vertex_error(scene: Scene) -> VertexError:
             xy_out.append(float(np.nan_to_num(e[:, :2].max(), posinf=1e300)))
             z_out.append(float(np.nan_to_num(e[:, 2].max(), posinf=1e300)))
             slab_out.append(float(np.nan_to_num(e_slab[verts].max(), posinf=1e300)))
-    return VertexError(np.array(xy_out), np.array(z_out), scene, where, slab=np.array(slab_out))
+            clip_out.append(_clip_scale(clip[verts], half_px))
+    return VertexError(np.array(xy_out), np.array(z_out), scene, where, slab=np.array(slab_out),
+                       clip_xy=np.array(clip_out))
+
+
+def _clip_scale(clip: np.ndarray, half_px: float) -> float:
+    """K_CLIP M half_px / w_min for a primitive (k, 4) with a vertex outside the clip volume, else 0
+    (see :func:`vertex_error`)."""
+    if not np.isfinite(clip).all():
+        return 1e300
+    w = clip[:, 3]
+    d = np.stack([w + s * clip[:, a] for a in range(3) for s in (1, -1)], axis=1)
+    if (d >= 0).all() and (w > 0).all():
+        return 0.0  # inside: nothing to clip
+    ws = list(w[w > 0])
+    near = d[:, 4]  # w + z >= 0
+    k = len(clip)
+    for i in range(k):
+        j = (i + 1) % k
+        if (near[i] >= 0) != (near[j] >= 0):
+            t = near[i] / (near[i] - near[j])
+            ws.append(w[i] + t * (w[j] - w[i]))
+    ws = [x for x in ws if x > 0]
+    if not ws:
+        return 0.0  # never reaches the window
+    return float(min(K_CLIP * float(np.abs(clip).max()) * half_px / min(ws), 1e300))
 
 
 def _f32(q: Fraction) -> bool:

@@ -313,7 +313,7 @@ class _Context:
         to the same grid and a vertex's float band straddles a rounding boundary of that grid (cached)."""
         source = int(source)
         if source not in self.bands:
-            scale = self.error.xy_scale(source)
+            scale = self.error.xy_scale(source) + self.error.clip_scale(source)
             r = position_band(self.a, self.b, self.level, scale)
             if scale > 0 and same_grid(self.a, self.b, self.level) and _straddles(
                     self.prims.get(source, []), r, int(self.a.subpixel_bits or 0), self.a.snap_rounding):

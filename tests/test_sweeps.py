@@ -277,3 +277,23 @@ def test_a_mismatch_against_the_exact_frame_makes_the_point_a_mismatch():
           "vs_exact": {"verdict": "conforms"}}
     assert _status({"float64": ok}) == "ok"
     assert _status({"float64": {**ok, "vs_exact": {"verdict": "mismatch"}}}) == "mismatch"
+
+
+def test_a_vertex_moved_by_float32_clipping_is_an_edge(runner):
+    """Found by a 3 000-point window-coords sweep (1.25e7, seed 0): the triangle around the window has
+    float32-exact vertices (llvmpipe draws it exactly), but the software's float32 Sutherland-Hodgman
+    cancels and moves the window corner (0, 0) to (0, 1). The band includes the clipping error of a
+    clipped primitive (error_bounds.vertex_error, clip_xy), also where the vertex chain is exact."""
+    from conformance import parse_scene
+    from renderer import render
+    from renderer.options import make_options
+
+    sweep = SWEEPS["window-coords"]
+    frame = render(parse_scene(sweep.scene_text(1.25e7, 0), "<window-coords 1.25e7>"),
+                   make_options("mesa", precision="float32"))
+    around = next(p for p in frame.primitives if p.source == 2)
+    assert [0.0, 1.0] in around.vertices[:, :2].tolist()  # the corner the float32 clip moved
+    rec = run_point(sweep, 1.25e7, runner, precisions=("float32",))
+    for gl in ("moderngl", "osmesa"):
+        p = rec["modes"]["float32"]["pairs"][f"software-{gl}"]
+        assert p["verdict"] == "conforms" and "mismatch" not in p["color"] and p["color"].get("edge", 0) >= 16, p
