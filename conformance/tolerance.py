@@ -211,8 +211,8 @@ def _straddles(prims: list[WindowPrimitive], r: float, bits: int, rounding: str)
     GL_SUBPIXEL_BITS). Unknown geometry (no software primitive) could: True."""
     from renderer.stages.rasterize_triangles import snap
 
-    if not prims:
-        return True
+    if not prims or not r < 2.0 ** -bits:
+        return True  # unknown geometry, or a band of a whole step (or more) crosses a boundary anyway
     for prim in prims:
         xy = np.asarray(prim.vertices[:, :2], np.float64)
         if (snap(xy - r, bits, rounding) != snap(xy + r, bits, rounding)).any():

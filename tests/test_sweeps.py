@@ -242,6 +242,7 @@ positions = [[-0.45, -0.45, {z!r}], [0.45, -0.45, {z!r}], [0.0, 0.45, {z!r}]]
         assert by[f"software-{gl}"]["verdict"] == "conforms" and by[f"software-{gl}"]["color"]["clip"] == drawn
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # a NaN or overflow in a cast is a failure, not noise
 def test_every_point_of_every_sweep_is_explained(runner, tmp_path):
     """The whole extremes suite (every sweep's default points, every precision, as `conform sweep all`
     runs it): no mismatch, crash, timeout, error or non-finite value anywhere, software-vs-exact pairs
