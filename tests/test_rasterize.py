@@ -122,7 +122,7 @@ def test_the_three_precisions_agree_away_from_float_error_of_an_edge(xy):
         other = set(tri_pixels(xy, prec=prec))
         for i, j in exact ^ other:
             c = np.array([i + 0.5, j + 0.5])
-            dist = min(abs(np.cross(v[(k + 1) % 3] - v[k], c - v[k])) / max(np.linalg.norm(v[(k + 1) % 3] - v[k]), 1e-300)
+            dist = min(abs(_cross2(v[(k + 1) % 3] - v[k], c - v[k])) / max(np.linalg.norm(v[(k + 1) % 3] - v[k]), 1e-300)
                        for k in range(3))
             bound = 1e-3 if prec is F32 else 1e-10
             assert dist < bound, f"{prec.name} differs at {(i, j)}, {dist} px from an edge"
@@ -244,3 +244,8 @@ def test_exact_lines_match_float64_away_from_ties():
     xs, ys = diamond_pixels(np.array([Fraction(v) for v in a], dtype=object),
                             np.array([Fraction(v) for v in b], dtype=object), DEFAULT)
     assert sorted(zip(xs.tolist(), ys.tolist())) == sorted(line_pixels(a, b))
+
+
+def _cross2(a, b):
+    """The z component of the cross product of two 2-vectors (np.cross of 2-vectors is deprecated)."""
+    return a[0] * b[1] - a[1] * b[0]
