@@ -20,3 +20,32 @@ top = {float(height)}
 near = -1.0
 far = 1.0
 """
+
+
+def frustum_slab(gap: float, width: int = 16, height: int = 16) -> str:
+    """``[framebuffer]`` and ``[projection]`` of glFrustum(-0.5, 0.5, -0.5, 0.5, 1, 1 + gap): near and far
+    ``gap`` apart (the projection-nf-gap sweep's frustum; the ``clip`` rule's test scenes)."""
+    return f"""
+[framebuffer]
+width = {width}
+height = {height}
+[projection]
+kind = "frustum"
+left = -0.5
+right = 0.5
+bottom = -0.5
+top = 0.5
+near = 1.0
+far = {1.0 + gap!r}
+"""
+
+
+def beyond_far_triangle(gap: float, frac: float, name: str = "beyond-far") -> str:
+    """A scene: one triangle at eye depth 1 + frac * gap under :func:`frustum_slab` (beyond far for
+    frac > 1, inside the slab for 0 < frac < 1)."""
+    z = -(1.0 + frac * gap)
+    return f'name = "{name}"\n' + frustum_slab(gap) + f"""
+[[draw]]
+primitive = "triangles"
+positions = [[-0.45, -0.45, {z!r}], [0.45, -0.45, {z!r}], [0.0, 0.45, {z!r}]]
+"""

@@ -207,25 +207,9 @@ def test_gl_draws_a_triangle_exact_clipping_removes_and_the_clip_rule_explains_i
     llvmpipe (float32: its w - z_c errs by more than the gap) draws it, on both GL backends. Once a
     `mismatch` the diagnosis called clipped-away; now the tolerance model's `clip` rule."""
     from conformance import parse_scene
+    from conformance.scene_text import beyond_far_triangle
 
-    gap = 1e-7
-    z = -(1.0 + 1.5 * gap)
-    scene = parse_scene(f'''name = "beyond-far-gl"
-[framebuffer]
-width = 16
-height = 16
-[projection]
-kind = "frustum"
-left = -0.5
-right = 0.5
-bottom = -0.5
-top = 0.5
-near = 1.0
-far = {1.0 + gap!r}
-[[draw]]
-primitive = "triangles"
-positions = [[-0.45, -0.45, {z!r}], [0.45, -0.45, {z!r}], [0.0, 0.45, {z!r}]]
-''')
+    scene = parse_scene(beyond_far_triangle(1e-7, 1.5, "beyond-far-gl"))
     saved = runner.config.options
     try:
         from renderer.options import make_options

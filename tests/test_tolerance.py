@@ -11,7 +11,7 @@ import pytest
 from conformance import load_scene, parse_scene
 from conformance.error_bounds import chain_is_exact, triangle_conditioning, vertex_error
 from conformance.run import fill_convention
-from conformance.scene_text import pixel_grid
+from conformance.scene_text import beyond_far_triangle, frustum_slab, pixel_grid
 from conformance.seeded_bugs import RANDOM_TRIANGLES
 from conformance.tolerance import CODE, Observation, compare
 from renderer import make_options, render
@@ -186,28 +186,8 @@ def test_conditioning():
     assert triangle_conditioning(np.array([[0, 0], [1, 0], [2, 0]], float)) == float("inf")
 
 
-def _beyond_far(gap: float, frac: float, depth_test: bool = False):
-    """glFrustum(-0.5, 0.5, -0.5, 0.5, 1, 1 + gap), one triangle at eye depth 1 + frac * gap (beyond far
-    for frac > 1)."""
-    z = -(1.0 + frac * gap)
-    return parse_scene(f'''name = "beyond-far"
-[framebuffer]
-width = 16
-height = 16
-[projection]
-kind = "frustum"
-left = -0.5
-right = 0.5
-bottom = -0.5
-top = 0.5
-near = 1.0
-far = {1.0 + gap!r}
-[state]
-depth_test = {str(depth_test).lower()}
-[[draw]]
-primitive = "triangles"
-positions = [[-0.45, -0.45, {z!r}], [0.45, -0.45, {z!r}], [0.0, 0.45, {z!r}]]
-''')
+def _beyond_far(gap: float, frac: float):
+    return parse_scene(beyond_far_triangle(gap, frac))
 
 
 @pytest.mark.parametrize("gap, verdict", [(1e-7, "conforms"), (1e-3, "mismatch"), (1.0, "mismatch")])
@@ -233,22 +213,11 @@ def test_clip_rule_the_far_clip_edge_moves_with_the_z_error_and_no_further():
     is explained as ``clip``; on a frustum whose slab is 1 wide the same shift is not."""
     def crossing(gap, shift):
         z0, z1 = -(1.0 + (0.2 + shift) * gap), -(1.0 + (1.8 + shift) * gap)
-        return parse_scene(f'''name = "crossing-far"
-[framebuffer]
-width = 16
-height = 16
-[projection]
-kind = "frustum"
-left = -0.5
-right = 0.5
-bottom = -0.5
-top = 0.5
-near = 1.0
-far = {1.0 + gap!r}
+        return parse_scene('name = "crossing-far"\n' + frustum_slab(gap) + f"""
 [[draw]]
 primitive = "triangles"
 positions = [[-0.45, -0.45, {z0!r}], [0.45, -0.45, {z0!r}], [0.0, 0.45, {z1!r}]]
-''')
+""")
     for gap, verdict in ((1e-7, "conforms"), (1.0, "mismatch")):
         scene = crossing(gap, 0.0)
         ref_frame, ref = _obs(scene, precision="exact")
