@@ -69,6 +69,7 @@ from renderer.numbers import get_precision
 from renderer.pipeline import assemble
 from renderer.scene import Scene
 from renderer.stages.camera_to_clip import projection_matrix
+from renderer.stages.clip import plane_distances
 from renderer.stages.model_to_camera import transform_matrix
 
 U32 = 2.0 ** -24
@@ -217,7 +218,7 @@ def _clip_scale(clip: np.ndarray, half_px: float) -> float:
     if not np.isfinite(clip).all():
         return 1e300
     w = clip[:, 3]
-    d = np.stack([w + s * clip[:, a] for a in range(3) for s in (1, -1)], axis=1)
+    d = plane_distances(clip)
     if (d >= 0).all() and (w > 0).all():
         return 0.0  # inside: nothing to clip
     ws = list(w[w > 0])

@@ -80,7 +80,9 @@ import numpy as np
 
 from renderer.frame import Frame, WindowPrimitive
 from renderer.options import RenderOptions
+from renderer.pipeline import POLYGON_KINDS
 from renderer.scene import Scene
+from renderer.stages.clip import clip_polygon
 from renderer.stages.rasterize_lines import diamond_pixels, widen
 from renderer.stages.rasterize_points import point_pixels
 
@@ -330,32 +332,9 @@ class _Context:
         return self.slabs[source]
 
 
-def _clip_slab(clip: np.ndarray, offset: float) -> np.ndarray:
-    """Sutherland-Hodgman of one polygon (k, 4) against the six planes of 'Primitive Clipping' (in
-    the order of renderer.stages.clip), the near and far ones as w +- z + offset >= 0; points with
-    w <= 0 dropped. Float64; the rule's E covers its rounding (see _slab_polygons)."""
-    poly = clip
-    for axis, sign in ((0, 1), (0, -1), (1, 1), (1, -1), (2, 1), (2, -1)):
-        if len(poly) == 0:
-            break
-        d = poly[:, 3] + sign * poly[:, axis] + (offset if axis == 2 else 0.0)
-        out = []
-        for i in range(len(poly)):
-            j = (i + 1) % len(poly)
-            if d[i] >= 0:
-                out.append(poly[i])
-            if (d[i] >= 0) != (d[j] >= 0):
-                t = d[i] / (d[i] - d[j])
-                out.append(poly[i] + t * (poly[j] - poly[i]))
-        poly = np.array(out).reshape(-1, 4)
-    poly = poly[poly[:, 3] > 0] if len(poly) else poly
-    return poly if len(poly) >= 3 else poly[:0]
-
-
 def _slab_polygons(ctx: _Context, source: int) -> tuple[np.ndarray, np.ndarray] | None:
     err = ctx.error
-    if not 0 <= source < len(err.vertices) or ctx.scene.draws[err.vertices[source][0]].primitive in (
-            "points", "lines", "line_strip", "line_loop", "circle"):
+    if not 0 <= source < len(err.vertices) or ctx.scene.draws[err.vertices[source][0]].primitive not in POLYGON_KINDS:
         return None
     e = (ctx.a.unit_roundoff + ctx.b.unit_roundoff) * err.slab_scale(source)
     if not e > 0:
@@ -364,13 +343,13 @@ def _slab_polygons(ctx: _Context, source: int) -> tuple[np.ndarray, np.ndarray] 
     clip = exact_clip(ctx.scene, draw, verts)
     if not np.isfinite(clip).all():
         return None
-    e += 8 * U64 * float(np.abs(clip).max())  # the float64 clip-space arithmetic of _clip_slab itself
+    e += 8 * U64 * float(np.abs(clip).max())  # the float64 clip-space arithmetic of the clip below
     vp = ctx.scene.viewport
     half = np.array([vp.width / 2, vp.height / 2])
     origin = np.array([vp.x, vp.y]) + half
 
     def window(offset: float) -> np.ndarray:
-        p = _clip_slab(clip, offset)
+        p, _ = clip_polygon(clip, np.zeros((len(clip), 0)), near_far_slack=offset)
         return p[:, :2] / p[:, 3:4] * half + origin  # 'Controlling the Viewport'
 
     return window(e), window(-e)

@@ -65,18 +65,22 @@ def _lerp(p_in: np.ndarray, p_out: np.ndarray, d_in: Any, d_out: Any) -> np.ndar
     return p_in + t * (p_out - p_in)
 
 
-def clip_polygon(clip: np.ndarray, attrs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def clip_polygon(clip: np.ndarray, attrs: np.ndarray, near_far_slack: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Sutherland-Hodgman against the six planes (003 §5.5.1, 'Clipping of polygons').
 
     ``clip`` (n, 4) and ``attrs`` (n, K) of one convex polygon, in order.
     Returns the clipped polygon (m, 4), (m, K); m = 0 when nothing is left.
     Attributes travel with the positions: one array (n, 4 + K) is clipped.
+    ``near_far_slack`` s moves the near and far planes to w +- z + s >= 0 (the tolerance model's
+    ``clip`` rule clips with them moved out and in by the error of w +- z; the pipeline never does).
     """
     poly = np.concatenate([clip, attrs], axis=1)
     for k in range(6):
         if len(poly) == 0:
             break
         d = plane_distances(poly[:, :4])[:, k]
+        if near_far_slack and k >= 4:
+            d = d + near_far_slack
         inside = [bool(x >= 0) for x in d]
         out: list[np.ndarray] = []
         n = len(poly)
