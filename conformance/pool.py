@@ -80,7 +80,7 @@ def run_task(config: Any, report: str | None, scene: str | Path | Scene) -> dict
         path = str(scene)
     else:
         sc, path = scene, scene.source
-    _inject_fault("pool", sc)  # tests only: CONFORM_INJECT_FAULT="backend=pool;..." kills this worker
+    _inject_fault("pool", sc.name)  # tests only: CONFORM_INJECT_FAULT="backend=pool;..." kills this worker
     record, frames = _runner_for(config).run_scene(sc)
     record["path"] = path
     if report:
@@ -106,12 +106,10 @@ def sweep_task(config: Any, report: str | None, payload: tuple) -> dict[str, Any
     from .sweeps import SWEEPS
     from .sweeps.runner import run_point
 
-    from types import SimpleNamespace
-
     from .backends.worker import _inject_fault
 
     name, value, precisions, seed, timeout = payload
-    _inject_fault("pool", SimpleNamespace(name=SWEEPS[name].scene_name(value)))  # tests only, as run_task
+    _inject_fault("pool", SWEEPS[name].scene_name(value))  # tests only, as run_task
     return run_point(SWEEPS[name], value, _runner_for(config), tuple(precisions), seed, timeout)
 
 

@@ -82,7 +82,7 @@ def _die_with_parent() -> None:
         os._exit(1)
 
 
-def _inject_fault(backend: str, scene: Scene) -> None:
+def _inject_fault(backend: str, scene_name: str | None) -> None:
     """Fault injection for the fault-tolerance tests, driven by the environment, never by a scene.
 
     ``CONFORM_INJECT_FAULT="backend=moderngl;scene=NAME;kind=segv|abort|kill|hang|exit;times=N;count=PATH"``
@@ -93,7 +93,7 @@ def _inject_fault(backend: str, scene: Scene) -> None:
     if not spec:
         return
     f = dict(item.split("=", 1) for item in spec.split(";") if "=" in item)
-    if f.get("backend", "any") != backend or f.get("scene") != getattr(scene, "name", None):
+    if f.get("backend", "any") != backend or f.get("scene") != scene_name:
         return
     count_path = f.get("count")
     times = int(f.get("times", "1000000"))
@@ -104,7 +104,7 @@ def _inject_fault(backend: str, scene: Scene) -> None:
         with open(count_path, "w") as fh:
             fh.write(str(done + 1))
     import sys
-    print(f"worker {os.getpid()}: injected fault {f.get('kind')} on scene {scene.name}", file=sys.stderr, flush=True)
+    print(f"worker {os.getpid()}: injected fault {f.get('kind')} on scene {scene_name}", file=sys.stderr, flush=True)
     kind = f.get("kind", "segv")
     if kind == "hang":
         time.sleep(3600)
@@ -143,7 +143,7 @@ def serve(name: str, device: int | None, conn: Any, log_path: str, debug_request
         if kind == "close":
             break
         if kind == "render":
-            _inject_fault(name, request[1])
+            _inject_fault(name, request[1].name)
             try:
                 conn.send(("ok", renderer.render(request[1])))
             except Unsupported as exc:
