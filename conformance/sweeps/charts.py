@@ -149,12 +149,12 @@ def _row_html(row: dict[str, Any], modes: list[str], pairs: list[str]) -> str:
         cells.append(f'<td colspan="{len(modes) * len(pairs) + 1}">{e(row["message"])}</td>')
         return "<tr>" + "".join(cells) + "</tr>"
     for m in modes:
-        mode = row["cells"].get(m, {})
+        mode = row["cells"].get(m, {"status": "ok", "pairs": {}})
         for p in pairs:
-            if isinstance(mode.get("status"), str):  # the mode did not run: rejected, crash, ...
+            if mode["status"] != "ok":  # the mode did not run: rejected, crash, ...
                 cells.append(_cell(e(mode["status"]), "rejected" if mode["status"] == "rejected" else "mismatch"))
                 continue
-            pr = mode.get(p)
+            pr = mode["pairs"].get(p)
             if pr is None:
                 cells.append("<td>-</td>")
                 continue

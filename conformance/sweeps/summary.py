@@ -288,14 +288,14 @@ class SweepSummary:
                                "message": r.get("message", ""), "cells": {}, "vs_exact": {}}
         for prec, m in r.get("modes", {}).items():
             if m.get("status") not in (None, "ok"):
-                row["cells"][prec] = {"status": m["status"]}
+                row["cells"][prec] = {"status": m["status"], "pairs": {}}
                 continue
-            row["cells"][prec] = {pair: {
+            row["cells"][prec] = {"status": "ok", "pairs": {pair: {
                 "verdict": p["verdict"],
                 "mismatch": p["color"].get("mismatch", 0) + p["depth"].get("mismatch", 0),
                 "tolerated": sum(v for k, v in p["color"].items() if k not in ("identical", "mismatch")),
                 "vacuous": bool(p.get("vacuous")),
-                "diagnosis": p.get("diagnosis", {}).get("counts")} for pair, p in m.get("pairs", {}).items()}
+                "diagnosis": p.get("diagnosis", {}).get("counts")} for pair, p in m.get("pairs", {}).items()}}
             row["vs_exact"][prec] = m.get("vs_exact", {}).get("total")
         self.rows.append(row)
 
