@@ -130,6 +130,20 @@ def certain_round(t: np.ndarray, rt: np.ndarray) -> np.ndarray:
         return np.asarray(np.abs(fr - 0.5) > rt + 4 * U * np.abs(t) + _TINY, dtype=bool)
 
 
+def certain_depth(z: np.ndarray, rz: np.ndarray, fmt: str) -> tuple[np.ndarray, np.ndarray]:
+    """(stored depth, sure): the buffer value of depths within rz of z (d24: round(z (2^24 - 1)); d32f:
+    float32 of z, both clamped to [0, 1] as renderer.framebuffer stores them), where every value of the
+    ball stores the same (sure); elsewhere the stored value is a placeholder the caller replaces exactly."""
+    with np.errstate(invalid="ignore"):
+        if fmt == "d24":
+            tt = np.clip(z, 0.0, 1.0) * D24_MAX
+            sure = certain_round(tt, _r(rz * D24_MAX + U * np.abs(tt)))
+            return np.rint(np.where(sure, tt, 0.0)).astype(np.int64), sure
+        rr = _r(rz + 2 * U * np.abs(z))
+        lo = np.clip(z - rr, 0, 1).astype(np.float32)
+        return lo, np.asarray(lo == np.clip(z + rr, 0, 1).astype(np.float32), bool)
+
+
 # --- the adaptive path for one draw of triangles --------------------------------------------------
 
 class AdaptiveTriangles:
@@ -655,17 +669,7 @@ class _FloatRaster:
         rz = bounds["RZ"][t]
         fmt = self.o.scene.framebuffer.depth_format
         self.stats["adaptive_depths"] += len(z)
-        with np.errstate(invalid="ignore"):
-            if fmt == "d24":
-                tt = np.clip(z, 0.0, 1.0) * D24_MAX
-                sure = certain_round(tt, _r(rz * D24_MAX + U * np.abs(tt)))
-                out = np.rint(np.where(sure, tt, 0.0)).astype(np.int64)
-            else:
-                rr = _r(rz + 2 * U * np.abs(z))
-                lo = np.clip(z - rr, 0, 1).astype(np.float32)
-                hi = np.clip(z + rr, 0, 1).astype(np.float32)
-                sure = np.asarray(lo == hi, bool)
-                out = lo
+        out, sure = certain_depth(z, rz, fmt)
         for q in np.nonzero(~sure)[0]:
             self.stats["adaptive_exact_depths"] += 1
             fi = int(q) if sel is None else int(sel[q])
@@ -1118,15 +1122,7 @@ class AdaptiveLines:
             zb, rzb = b_mul(tv, rt, wv[fs, 1, 2], wr[fs, 1, 2])
             z, rz = b_add(za, rza, zb, rzb)
             self.stats["adaptive_depths"] += n
-            if fmt == "d24":
-                zt = np.clip(z, 0.0, 1.0) * D24_MAX
-                sure_z = certain_round(zt, _r(rz * D24_MAX + U * np.abs(zt)))
-                zq = np.rint(np.where(sure_z, zt, 0.0)).astype(np.int64)
-            else:
-                rr = _r(rz + 2 * U * np.abs(z))
-                lo = np.clip(z - rr, 0, 1).astype(np.float32)
-                sure_z = np.asarray(lo == np.clip(z + rr, 0, 1).astype(np.float32), bool)
-                zq = lo
+            zq, sure_z = certain_depth(z, rz, fmt)
             self.stats["adaptive_exact_depths"] += int((~sure_z & ok).sum())
             ok &= sure_z
             self.stats["adaptive_colors"] += n
