@@ -222,6 +222,12 @@ class Framebuffer:
             self.primitive[pix] = prim if (every and sel is None) else prim[fw]
         self.counts["written"] += n_pass
 
+    def count_failed(self, n: int) -> None:
+        """Count n fragments that fail the depth test without being written one by one
+        (rows found to fail before shading: ``renderer.stages.early_depth``)."""
+        self.counts["fragments"] += n
+        self.counts["depth_failed"] += n
+
     def _dedupe(self, prim: np.ndarray, idx: np.ndarray, sel: np.ndarray | None, n: int,
                 dedupe: bool | np.ndarray) -> np.ndarray | None:
         """The selection ``sel`` (None: all n) without the earlier of two fragments of one primitive

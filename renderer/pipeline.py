@@ -127,6 +127,6 @@ def _frame(ctx: DrawContext) -> Frame:
     counts = dict(ctx.fb.counts)
     if ctx.adaptive:
         counts.update({k: int(ctx.adaptive_stats.get(k, 0)) for k in adaptive.STAT_KEYS})
-    return Frame(color=color, depth=depth, primitive=prim, stages=stages, primitives=tuple(ctx.primitives),
+    return Frame(color=color, depth=depth, primitive=prim, stages=stages, primitives=ctx.primitives,
                  options=ctx.opts.to_dict(), timings={k: round(v, 6) for k, v in ctx.timings.items()},
                  counts=counts, notes=tuple(ctx.notes))

@@ -20,7 +20,7 @@ import numpy as np
 from ..batching import primitive_chunks, primitive_weights, run_chunks
 from ..numbers import to_float64
 from ..scene import Draw
-from ..stages import clip_batch
+from ..stages import clip_batch, early_depth
 from ..stages import rasterize_triangles_batch as batch
 from ..stages.clip import clip_polygon
 from ..stages.cull import front_facing_triangles, is_front, kept, polygon_area2
@@ -179,15 +179,19 @@ def _emit(ctx: DrawContext, index: int, colors: np.ndarray, provoking: Any, flat
     rank = np.empty(n_emit, np.int64)
     rank[order] = np.arange(n_emit)
     first_id = ctx.new_ids(n_emit)
-    windows: list[Any] = [None] * n_emit
-    if len(inside_idx) and not polys:  # every primitive inside: the ranks are 0, 1, ...
-        windows = list(to_float64(W))
-    elif len(inside_idx):
-        Wf = to_float64(W)
-        for r, wv in zip(rank[:len(inside_idx)].tolist(), Wf):
-            windows[r] = wv
-    for r, p in zip(rank[len(inside_idx):].tolist(), polys):
-        windows[r] = to_float64(p[1])
+    n_in = len(inside_idx)
+    Wf = to_float64(W) if n_in else None
+
+    def windows() -> list[Any]:  # the records' vertices, in primitive order (made when first asked for)
+        if n_in and not polys:  # every primitive inside: the ranks are 0, 1, ...
+            return list(Wf)
+        out: list[Any] = [None] * n_emit
+        for r, wv in zip(rank[:n_in].tolist(), Wf if n_in else ()):
+            out[r] = wv
+        for r, p in zip(rank[n_in:].tolist(), polys):
+            out[r] = to_float64(p[1])
+        return out
+
     ctx.add_primitives(first_id, index, "polygon", windows, (prim_index[order] + base).tolist())
     # sub-triangles: (S, 3, 3) window, (S, 3) 1/w, (S, 3, 4) colours, (S,) primitive rank
     flat_rows = colors[np.asarray(provoking, np.int64)[prim_index[order]]] if flat else None
@@ -263,34 +267,50 @@ def _raster_chunk(ctx: DrawContext, xyz: np.ndarray, inv_w: np.ndarray, cols: np
     if len(rows.failed):
         return sorted(set(sub_rank[i0 + s.tri[rows.failed]].tolist()))
     rank = sub_rank[i0:i1]  # primitive of each sub-triangle of the chunk
-    multi = bool((np.diff(rank) == 0).any()) or opts.convention != "gl"
     flat = None
     if flat_rows is not None:
         flat = flat_rows[rank]
     n_frag = np.maximum(rows.xr - rows.xl + 1, 0)
-    # rows in groups of about limits.fragments fragments; a group may end between two rows of
-    # different primitives, or inside a one-triangle primitive in the gl convention (where a
-    # primitive may hit a pixel twice, its fragments are deduplicated together)
     row_prim = rank[s.tri[rows.tri]]
+    counts[rank[0]:rank[-1] + 1] += np.bincount(row_prim - rank[0], weights=n_frag,
+                                                minlength=rank[-1] - rank[0] + 1).astype(np.int64)
+    gl = opts.convention == "gl"
+    # fragments that may meet another of their primitive at one pixel (write_batch keeps the last):
+    # every fragment in the seeds' conventions (wrap-around addressing), else those of rows that
+    # overlap another row of the same primitive (renderer.stages.early_depth.overlapping_rows)
+    shared = None
+    # rows in groups of about limits.fragments fragments, each group ending between two rows of
+    # different primitives (the rows of one primitive that may share a pixel stay together)
     cut = np.ones(len(row_prim), bool)
     cut[1:] = row_prim[1:] != row_prim[:-1]
-    single = np.bincount(rank - rank[0]) == 1
-    if opts.convention == "gl":
-        cut |= single[row_prim - rank[0]]
+    if gl:
+        single = np.bincount(rank - rank[0]) == 1
+        row_single = single[row_prim - rank[0]]
+        cut |= row_single
+        shared = early_depth.overlapping_rows(row_prim, rows, ~row_single)
+    bounds = None
+    if early_depth.applies(ctx.fb, prec):
+        bounds = early_depth.RowBounds(ctx.fb, s, rows, prec, ~shared, ctx.early_depth)
     for g0, g1 in batch.cut_groups(n_frag, cut, ctx.limits.fragments):
-        frags = batch.expand(rows, g0, g1)
+        t = time.perf_counter()
+        drop = None
+        if bounds is not None:  # rows that certainly fail the depth test are counted, not shaded
+            drop = bounds.failing(g0, g1)
+            if drop.any():
+                ctx.fb.count_failed(int(n_frag[g0:g1][drop].sum()))
+            else:
+                drop = None
+        ctx.timings["framebuffer"] += time.perf_counter() - t
+        frags = batch.expand(rows, g0, g1, drop)
         if len(frags) == 0:
             continue
         shader = batch.Shader(s, rows, frags, prec, flat)
         prim = frags.per_fragment(rank[s.tri[rows.tri[frags.used]]])
-        counts[prim[0]:prim[-1] + 1] += np.bincount(prim - prim[0])
+        dedupe: Any = True
+        if gl:
+            repeat = shared[frags.used]
+            dedupe = frags.per_fragment(repeat) if repeat.any() else False
         t = time.perf_counter()
-        if opts.convention != "gl":
-            dedupe: Any = True
-        elif multi:
-            dedupe = ~single[prim - rank[0]]
-        else:
-            dedupe = False
         ctx.fb.write_batch(frags.x, frags.y, prim + first_id, shader.z, shader.color, dedupe=dedupe,
                            inside=True)
         ctx.timings["framebuffer"] += time.perf_counter() - t

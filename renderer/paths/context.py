@@ -16,13 +16,14 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..batching import DEFAULT_LIMITS, BatchLimits
-from ..frame import WindowPrimitive, window_primitives
+from ..frame import WindowPrimitive, WindowPrimitives
 from ..numbers import Precision, get_precision, to_float64
 from ..options import RenderOptions
 from ..scene import Draw, Scene, State
 from ..stage_table import DEFAULT_STAGES, Stages
 from ..stages.camera_to_clip import camera_to_clip
-from ..stages.clip import clip_polygon_exact, outcodes
+from ..stages import early_depth
+from ..stages.clip import clip_polygon_exact, outcodes, plane_distances, separated
 from ..stages.model_to_camera import model_to_camera, transform_matrix
 from ..stages.rasterize_triangles import Fragments
 
@@ -59,7 +60,8 @@ class DrawContext:
         self.stage_out: Counter[str] = Counter()
         self.details: dict[str, Counter[str]] = {}
         self.timings: Counter[str] = Counter()
-        self.primitives: list[WindowPrimitive] = []
+        self.early_depth = early_depth.Tally()  # whether dropping rows before shading pays (speed only)
+        self.primitives = WindowPrimitives()
         self.notes: list[str] = []
         self.next_id = 0
         self.source = 0
@@ -93,8 +95,7 @@ class DrawContext:
     def add_primitives(self, first_id: int, draw_index: int, kind: str, windows: Sequence[Any],
                        sources: Sequence[int]) -> None:
         """Window primitives ids first_id.. with their (k, 3) float64 vertices and sources."""
-        self.primitives.extend(window_primitives(range(first_id, first_id + len(windows)), draw_index, kind,
-                                                 windows, sources))
+        self.primitives.add(first_id, draw_index, kind, windows, sources, len(sources))
 
     def emit(self, draw_index: int, kind: str, window: np.ndarray, frags: Fragments) -> None:
         """One primitive of the per-primitive path: its record, its fragments written."""
@@ -157,6 +158,8 @@ class DrawContext:
         when that keeps it."""
         if self.prec.dtype == object:
             return poly, attrs
+        if self.stages.plane_distances is plane_distances and separated(clip):
+            return poly, attrs  # certainly outside: the exact clip would leave nothing
         ex_poly, ex_attrs = clip_polygon_exact(clip, colors, self.stages.plane_distances)
         if len(ex_poly) >= 3:
             self.count("clip", 0, 0, rescued=1)

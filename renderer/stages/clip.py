@@ -117,6 +117,50 @@ def clip_polygon_exact(clip: np.ndarray, attrs: np.ndarray, distances: Distances
     return poly.astype(np.float64).astype(clip.dtype), at.astype(np.float64).astype(attrs.dtype)
 
 
+_PAIRS = tuple((k, l) for k in range(6) for l in range(k + 1, 6))
+
+
+def separated(clip: np.ndarray) -> bool:
+    """True when no point of the convex hull of the vertices ``clip`` (n, 4), float, lies in the
+    clip volume: then Sutherland-Hodgman in exact arithmetic leaves nothing (its output points lie
+    in the hull and satisfy every d_k >= 0), and the exact guard need not run.
+
+    The certificate is Farkas's lemma for two planes: weights alpha, 1 - alpha in [0, 1] with
+    alpha d_k(P_j) + (1 - alpha) d_l(P_j) < 0 at every vertex P_j; the combination is linear, so
+    it is negative on the whole hull, where d_k and d_l cannot both be >= 0 (a single plane is the
+    trivial reject of the outcodes, 003 §5.5.1). alpha is found in floating point and the
+    inequalities are then checked in exact rational arithmetic on the float inputs, so a False
+    never depends on rounding and a True is exact. False also when no pair separates (the
+    combination of three or more planes is left to the exact clip)."""
+    c = np.asarray(clip, dtype=np.float64)
+    if c.ndim != 2 or len(c) == 0 or not np.isfinite(c).all():
+        return False
+    with np.errstate(all="ignore"):
+        d = plane_distances(c)  # (n, 6), rounded: only to choose alpha
+        for k, l in _PAIRS:
+            a, b = d[:, k] - d[:, l], d[:, l]  # alpha a_j + b_j < 0 for every vertex j
+            if np.any((a == 0) & (b >= 0)):
+                continue
+            r = -b / np.where(a == 0, 1.0, a)
+            lo = max([0.0] + r[a < 0].tolist())
+            hi = min([1.0] + r[a > 0].tolist())
+            if not lo < hi:
+                continue
+            if _separates(c, k, l, Fraction((lo + hi) / 2)):
+                return True
+    return False
+
+
+def _separates(c: np.ndarray, k: int, l: int, alpha: Fraction) -> bool:
+    """alpha d_k + (1 - alpha) d_l < 0 at every vertex, in exact arithmetic (d as in the module docstring)."""
+    (ak, sk), (al, sl) = _SIGNS[k], _SIGNS[l]
+    for v in c.tolist():
+        w = Fraction(v[3])
+        if not alpha * (w + sk * Fraction(v[ak])) + (1 - alpha) * (w + sl * Fraction(v[al])) < 0:
+            return False
+    return True
+
+
 def clip_segment(clip: np.ndarray, attrs: np.ndarray, planes: tuple[int, ...] = tuple(range(6)),
                  distances: Distances = plane_distances) -> tuple[np.ndarray, np.ndarray] | None:
     """Cohen-Sutherland in homogeneous coordinates (003 §5.5.1, 'LineClipping').

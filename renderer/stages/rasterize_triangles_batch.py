@@ -347,17 +347,23 @@ class Fragments:
     per_row: np.ndarray | None = None  # fragments of each used row (row_of is np.repeat(arange, per_row))
 
     def per_fragment(self, v: np.ndarray) -> np.ndarray:
-        """A value per used row (len(used),) -> per fragment (the same as v[row_of], faster)."""
-        return np.repeat(v, self.per_row) if self.per_row is not None else _take(v, self.row_of)
+        """A value per used row (len(used),) -> per fragment (the same as v[row_of], faster);
+        several values at once as (k, len(used)) -> (k, len(self)) (one call for k arrays)."""
+        if self.per_row is not None:
+            return np.repeat(v, self.per_row, axis=-1)
+        return _take(v, self.row_of)
 
     def __len__(self) -> int:
         return len(self.x)
 
 
-def expand(rows: Rows, r0: int = 0, r1: int | None = None) -> Fragments:
-    """The fragments of the rows r0..r1-1 (default all), row by row in order, x ascending."""
+def expand(rows: Rows, r0: int = 0, r1: int | None = None, drop: np.ndarray | None = None) -> Fragments:
+    """The fragments of the rows r0..r1-1 (default all), row by row in order, x ascending;
+    ``drop`` (r1 - r0,) bool: rows left out."""
     r1 = len(rows.tri) if r1 is None else r1
     n = rows.xr[r0:r1] - rows.xl[r0:r1] + 1
+    if drop is not None:
+        n = np.where(drop, 0, n)
     used = np.nonzero(n > 0)[0]
     n = n[used]
     used += r0
@@ -392,9 +398,11 @@ class Shader:
         a2 = s.a2[rt]
         if deg.any():  # no division by zero (exact Fractions raise): those rows are replaced below
             a2 = np.where(deg, prec.scalar(1), a2)
-        # per used row: U_i, BY_i, AX_i (i = 0..2), area2, degenerate
-        self._row = [s.BX[rt, i] * (cy - s.AY[rt, i]) for i in range(3)] + \
+        # per used row, stacked (10, rows): U_i, BY_i, AX_i (i = 0..2), area2
+        parts = [s.BX[rt, i] * (cy - s.AY[rt, i]) for i in range(3)] + \
             [s.BY[rt, i] for i in range(3)] + [s.AX[rt, i] for i in range(3)] + [a2]
+        self._row = np.stack(parts) if len(rt) else np.zeros((10, 0), prec.dtype)
+        assert all(p.dtype == self._row.dtype for p in parts), "one type for the row terms (no cast)"
         self._deg = deg
         self._lam: list[np.ndarray] | None = None
         # channels whose every vertex value is 1 (alpha, mostly)
@@ -405,7 +413,7 @@ class Shader:
         if self._lam is None:
             f, prec = self.frags, self.prec
             cx = prec.array(f.x) + prec.scalar(0.5)
-            g = [f.per_fragment(v) for v in self._row]
+            g = f.per_fragment(self._row)
             lam = [(g[i] - g[3 + i] * (cx - g[6 + i])) / g[9] for i in range(3)]
             deg = f.per_fragment(self._deg)
             if deg.any():
@@ -417,8 +425,7 @@ class Shader:
         lam = self.lam(sel)
         zv = self.s.xyz[:, :, 2]
         if sel is None and self.frags.per_row is not None:  # the vertex depths per row, then per fragment
-            rt = self._row_tri
-            zf = [self.frags.per_fragment(zv[rt, i]) for i in range(3)]
+            zf = self.frags.per_fragment(zv[self._row_tri].T)
             return lam[0] * zf[0] + lam[1] * zf[1] + lam[2] * zf[2]
         t = self.frags.tri if sel is None else _take(self.frags.tri, sel)
         return lam[0] * _take(zv[:, 0], t) + lam[1] * _take(zv[:, 1], t) + lam[2] * _take(zv[:, 2], t)
@@ -431,27 +438,34 @@ class Shader:
         iw = self.s.inv_w
         c = self.s.colors
         f = self.frags
+        chans = [ch for ch in range(4) if not self._ones[ch]]
         if f.per_row is not None and 2 * len(sel) >= len(f):
             # most fragments: the per-triangle values spread per row (np.repeat), every fragment
             # computed, then the selection (the same operations on the same operands per fragment)
             lam = self.lam()
             rt = self._row_tri
-            spread = f.per_fragment
             pick = None if every else sel
+            spread = f.per_fragment
         else:
             lam = self.lam(None if every else sel)
             rt, pick = t, None
             spread = _same
-        q = [lam[i] * spread(iw[rt, i]) for i in range(3)]
+        # 1/w_i and the colours c_i[ch] of each row's (or fragment's) triangle, (3 + 3 k, m) in one spread
+        per = iw[rt].T
+        if chans:
+            per = np.concatenate([per, c[rt][:, :, chans].transpose(1, 2, 0).reshape(3 * len(chans), -1)])
+        v = spread(per)
+        q = [lam[i] * v[i] for i in range(3)]
         denom = q[0] + q[1] + q[2]
         out = np.empty((len(q[0]), 4), dtype=q[0].dtype)
+        k = len(chans)
         with np.errstate(divide="ignore", invalid="ignore"):
             for ch in range(4):
                 if self._ones[ch]:  # 1 q0 + 1 q1 + 1 q2 is the denominator itself, bit for bit
                     out[:, ch] = denom / denom
                     continue
-                out[:, ch] = (q[0] * spread(c[rt, 0, ch]) + q[1] * spread(c[rt, 1, ch])
-                              + q[2] * spread(c[rt, 2, ch])) / denom
+                j = chans.index(ch)
+                out[:, ch] = (q[0] * v[3 + j] + q[1] * v[3 + k + j] + q[2] * v[3 + 2 * k + j]) / denom
         return out if pick is None else out[pick]
 
 
