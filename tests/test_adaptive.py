@@ -144,3 +144,16 @@ def test_certain_round_only_when_every_value_rounds_alike(t: float, rt: float):
         k = round(Fraction(t))  # round-half-even
         for x in (Fraction(t) - Fraction(rt), Fraction(t) + Fraction(rt)):
             assert round(x) == k
+
+
+def test_depth_fallbacks_by_the_plane_equal_exact():
+    """Depths the float bound cannot settle are found exactly from the primitive's plane
+    (AdaptiveTriangles.plane_depth) instead of clipping it exactly: the frames are still the
+    exact mode's, and the plane path is really taken (clipped triangles, where such depths occur)."""
+    taken = 0
+    for seed in range(4):
+        scene = clipping_scene(n=40, size=64, seed=seed)
+        adapt = render(scene, make_options("mesa", precision="adaptive"))
+        assert_same_as_exact(render(scene, make_options("mesa", precision="exact")), adapt)
+        taken += adapt.counts["adaptive_plane_depths"]
+    assert taken > 0

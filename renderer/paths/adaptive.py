@@ -52,7 +52,8 @@ from .adaptive_triangles import AdaptiveTriangles
 from .context import DrawContext
 
 STAT_KEYS = ("adaptive_primitives", "adaptive_exact_primitives", "adaptive_edge_tests", "adaptive_exact_edge_tests",
-             "adaptive_depths", "adaptive_exact_depths", "adaptive_colors", "adaptive_exact_colors")
+             "adaptive_depths", "adaptive_exact_depths", "adaptive_plane_depths", "adaptive_colors",
+             "adaptive_exact_colors")
 
 
 def takes(ctx: DrawContext, draw: Draw) -> bool:

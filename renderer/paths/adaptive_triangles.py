@@ -48,6 +48,7 @@ class AdaptiveTriangles:
             self.clip_r = inflate(7 * U * (np.abs(self.pos) @ np.abs(C_r).T))
         self._clip_e: dict[int, np.ndarray] = {}
         self._prim_e: dict[int, Any] = {}
+        self._plane: dict[int, Any] = {}  # primitive -> the normal of its plane in clip space (plane_depth)
 
     # exact data, computed only where needed ----------------------------------------------------
 
@@ -85,6 +86,36 @@ class AdaptiveTriangles:
             culled = not kept(is_front(polygon_area2(result[0]), st.front_face), st.cull)
         self._prim_e[k] = (kind, culled, result)
         return self._prim_e[k]
+
+    def plane_depth(self, k: int, x: int, y: int) -> Any:
+        """The exact mode's window depth at pixel (x, y) of any non-degenerate sub-triangle of
+        primitive k (``gl`` convention), without clipping it exactly; None where this does not apply.
+
+        The exact clip and the viewport map keep the points of primitive k on one plane: with
+        n = the generalized cross product of its three exact clip vertices (n . v_i = 0), every
+        clipped vertex (w > 0) has n_x x_d + n_y y_d + n_z z_d + n_w = 0 in normalized device
+        coordinates, and x_d, y_d, z_d are affine in the window coordinates (GL spec, 'Controlling
+        the Viewport'; ``renderer.stages.clip_to_window``). The exact barycentric interpolation of a
+        sub-triangle with a non-zero area reproduces that affine function, so its depth at the
+        pixel centre is the plane's: z_d = -(n_x x_d + n_y y_d + n_w) / n_z (n_z != 0 there, or
+        the sub-triangle's window positions would be collinear)."""
+        if self.opts.convention != "gl":
+            return None
+        if k not in self._plane:
+            m = self.clip_exact(self.tris[k])
+            cols = [[c for c in range(4) if c != j] for j in range(4)]
+            n = [(-1) ** j * _det3(m[:, cols[j]]) for j in range(4)]
+            self._plane[k] = n if n[2] != 0 else None
+        n = self._plane[k]
+        if n is None:
+            return None
+        vp, e = self.scene.viewport, EXACT.scalar
+        near, far = (min(max(float(v), 0.0), 1.0) for v in vp.depth_range)  # as ndc_to_window
+        sx, sy = e(vp.width) / e(2), e(vp.height) / e(2)
+        xd = (e(x) + e(0.5) - (e(vp.x) + sx)) / sx
+        yd = (e(y) + e(0.5) - (e(vp.y) + sy)) / sy
+        zd = -(n[0] * xd + n[1] * yd + n[3]) / n[2]
+        return (e(far) - e(near)) / e(2) * zd + (e(near) + e(far)) / e(2)
 
     # the draw --------------------------------------------------------------------------------------
 
@@ -332,6 +363,12 @@ class AdaptiveTriangles:
         counts[r0:r1] += raster.run()
 
 
+def _det3(m: np.ndarray) -> Any:
+    """The determinant of a 3 x 3 (exact) matrix, by the rule of Sarrus."""
+    return (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]) - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
+            + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
+
+
 def _shoelace(x: np.ndarray, rx: np.ndarray, y: np.ndarray, ry: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Twice the signed area sum_i x_i y_{i+1} - x_{i+1} y_i of (P, V) polygons, as a ball."""
     x1, rx1, y1, ry1 = (np.roll(a, -1, axis=1) for a in (x, rx, y, ry))
@@ -463,7 +500,7 @@ class _FloatRaster:
         pw, starts = primitive_weights(self.XV[:, :, :2], self.rank, n_prims, self.o.ctx.bounds)
 
         def chunk(a: int, z: int) -> list[int]:
-            return self._chunk(int(starts[a]), int(starts[z]), counts, limits.fragments)
+            return self._chunk(int(starts[a]), int(starts[z]), counts)
 
         def exact(r: int) -> None:
             self.o._raster_exact([self.r0 + r], self.counts_global)
@@ -483,7 +520,7 @@ class _FloatRaster:
             self._exact[i] = (window[sel], inv_w[sel], attrs[sel])
         return self._exact[i]
 
-    def _chunk(self, i0: int, i1: int, counts: np.ndarray, budget: int) -> list[int]:
+    def _chunk(self, i0: int, i1: int, counts: np.ndarray) -> list[int]:
         """Sub-triangles i0..i1 (whole primitives); returns [r] when primitive r (the first such)
         has a row whose spans cannot be found, having written nothing."""
         opts, fb = self.opts, self.fb
@@ -522,24 +559,12 @@ class _FloatRaster:
         if len(rows.failed):  # an edge with an unknown direction changes its decision along a row
             return [int(np.unique(self.rank[sub[rows.failed]])[0])]
         rank = self.rank[sub]
-        n_frag = np.maximum(rows.xr - rows.xl + 1, 0)
-        row_prim = rank[rows.tri]
-        cut = np.ones(len(row_prim), bool)
-        cut[1:] = row_prim[1:] != row_prim[:-1]
-        single = np.bincount(rank - rank[0]) == 1
-        cut |= single[row_prim - rank[0]]
-        for g0, g1 in batch.cut_groups(n_frag, cut, budget):
-            frags = batch.expand(rows, g0, g1)
-            if len(frags) == 0:
-                continue
+        for frags, prim, dedupe in batched.row_groups(self.o.ctx, s, rows, rank, F64, counts, bounds["RZ"]):
             shader = batch.Shader(s, rows, frags, F64, None)
-            prim = frags.per_fragment(rank[rows.tri[frags.used]])
-            counts[prim[0]:prim[-1] + 1] += np.bincount(prim - prim[0])
-            multi = ~single[prim - rank[0]]
             fb.write_batch(frags.x, frags.y, prim + self.o.first_id + self.r0,
                            lambda sel, sh=shader, f=frags: self._depth(s, sh, f, sel, bounds, sub, perm),
                            lambda sel, sh=shader, f=frags: self._color(s, sh, f, sel, bounds, sub, perm),
-                           dedupe=multi if multi.any() else False, inside=True, quantized=True)
+                           dedupe=dedupe, inside=True, quantized=True)
         return []
 
     # certified quantization ------------------------------------------------------------------------
@@ -565,8 +590,15 @@ class _FloatRaster:
         for q in np.nonzero(~sure)[0]:
             self.stats["adaptive_exact_depths"] += 1
             fi = int(q) if sel is None else int(sel[q])
-            lam, xyz, _, _ = self._exact_lam(int(f.tri[fi]), sub, perm, int(f.x[fi]), int(f.y[fi]))
-            ze = lam[0] * xyz[0, 2] + lam[1] * xyz[1, 2] + lam[2] * xyz[2, 2]
+            t_i, x, y = int(f.tri[fi]), int(f.x[fi]), int(f.y[fi])
+            ze = None
+            if np.isfinite(rz[q]):  # a finite bound certifies the exact area non-zero (_static_bounds)
+                ze = self.o.plane_depth(int(self.o.item_k[self.rank[sub[t_i]] + self.r0]), x, y)
+            if ze is not None:
+                self.stats["adaptive_plane_depths"] += 1
+            else:
+                lam, xyz, _, _ = self._exact_lam(t_i, sub, perm, x, y)
+                ze = lam[0] * xyz[0, 2] + lam[1] * xyz[1, 2] + lam[2] * xyz[2, 2]
             out[q] = quantize_depth(np.array([ze], dtype=object), fmt)[0]
         return out
 

@@ -13,7 +13,7 @@ transforms is per vertex or per primitive, so chunks change no value.
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
@@ -267,54 +267,66 @@ def _raster_chunk(ctx: DrawContext, xyz: np.ndarray, inv_w: np.ndarray, cols: np
     if len(rows.failed):
         return sorted(set(sub_rank[i0 + s.tri[rows.failed]].tolist()))
     rank = sub_rank[i0:i1]  # primitive of each sub-triangle of the chunk
-    flat = None
-    if flat_rows is not None:
-        flat = flat_rows[rank]
-    n_frag = np.maximum(rows.xr - rows.xl + 1, 0)
-    row_prim = rank[s.tri[rows.tri]]
-    counts[rank[0]:rank[-1] + 1] += np.bincount(row_prim - rank[0], weights=n_frag,
-                                                minlength=rank[-1] - rank[0] + 1).astype(np.int64)
-    gl = opts.convention == "gl"
-    # fragments that may meet another of their primitive at one pixel (write_batch keeps the last):
-    # every fragment in the seeds' conventions (wrap-around addressing), else those of rows that
-    # overlap another row of the same primitive (renderer.stages.early_depth.overlapping_rows)
-    shared = None
-    # rows in groups of about limits.fragments fragments, each group ending between two rows of
-    # different primitives (the rows of one primitive that may share a pixel stay together)
-    cut = np.ones(len(row_prim), bool)
-    cut[1:] = row_prim[1:] != row_prim[:-1]
-    if gl:
-        single = np.bincount(rank - rank[0]) == 1
-        row_single = single[row_prim - rank[0]]
-        cut |= row_single
-        shared = early_depth.overlapping_rows(row_prim, rows, ~row_single)
-    bounds = None
-    if early_depth.applies(ctx.fb, prec):
-        bounds = early_depth.RowBounds(ctx.fb, s, rows, prec, ~shared, ctx.early_depth)
-    for g0, g1 in batch.cut_groups(n_frag, cut, ctx.limits.fragments):
-        t = time.perf_counter()
-        drop = None
-        if bounds is not None:  # rows that certainly fail the depth test are counted, not shaded
-            drop = bounds.failing(g0, g1)
-            if drop.any():
-                ctx.fb.count_failed(int(n_frag[g0:g1][drop].sum()))
-            else:
-                drop = None
-        ctx.timings["framebuffer"] += time.perf_counter() - t
-        frags = batch.expand(rows, g0, g1, drop)
-        if len(frags) == 0:
-            continue
+    flat = None if flat_rows is None else flat_rows[rank]
+    for frags, prim, dedupe in row_groups(ctx, s, rows, rank[s.tri], prec, counts):
         shader = batch.Shader(s, rows, frags, prec, flat)
-        prim = frags.per_fragment(rank[s.tri[rows.tri[frags.used]]])
-        dedupe: Any = True
-        if gl:
-            repeat = shared[frags.used]
-            dedupe = frags.per_fragment(repeat) if repeat.any() else False
         t = time.perf_counter()
         ctx.fb.write_batch(frags.x, frags.y, prim + first_id, shader.z, shader.color, dedupe=dedupe,
                            inside=True)
         ctx.timings["framebuffer"] += time.perf_counter() - t
     return []
+
+
+def row_groups(ctx: DrawContext, s: batch.Setup, rows: batch.Rows, rank: np.ndarray, prec: Any,
+               counts: np.ndarray, widen: np.ndarray | None = None) -> Iterator[tuple[batch.Fragments, np.ndarray, Any]]:
+    """The fragments of a chunk's rows, in groups of about ``limits.fragments`` (memory stays
+    bounded), in order, for ``Framebuffer.write_batch``: yields (fragments, primitive rank of each,
+    ``dedupe``). ``rank`` (T,) is the primitive of each triangle of the Setup; ``counts`` (per
+    primitive rank) gets every fragment, also those of rows dropped because they certainly fail
+    the depth test (``renderer.stages.early_depth``; ``widen`` (per Setup triangle) the distance
+    from the float depth to the depth that is stored, for the adaptive precision).
+
+    A group ends between two rows of different primitives, or inside a one-triangle primitive in
+    the ``gl`` convention; so the rows of one primitive that may share a pixel stay together, and
+    ``dedupe`` marks their fragments: every fragment in the seeds' conventions (wrap-around
+    addressing), else those of rows that overlap another row of the same primitive
+    (:func:`renderer.stages.early_depth.overlapping_rows`)."""
+    if len(rank) == 0:
+        return
+    n_frag = np.maximum(rows.xr - rows.xl + 1, 0)
+    row_prim = rank[rows.tri]
+    counts[rank[0]:rank[-1] + 1] += np.bincount(row_prim - rank[0], weights=n_frag,
+                                                minlength=rank[-1] - rank[0] + 1).astype(np.int64)
+    gl = ctx.opts.convention == "gl"
+    cut = np.ones(len(row_prim), bool)
+    cut[1:] = row_prim[1:] != row_prim[:-1]
+    shared = None
+    if gl:
+        row_single = (np.bincount(rank - rank[0]) == 1)[row_prim - rank[0]]
+        cut |= row_single
+        shared = early_depth.overlapping_rows(row_prim, rows, ~row_single)
+    bounds = None
+    if early_depth.applies(ctx.fb, prec) and shared is not None:
+        bounds = early_depth.RowBounds(ctx.fb, s, rows, prec, ~shared, ctx.early_depth, widen)
+    for g0, g1 in batch.cut_groups(n_frag, cut, ctx.limits.fragments):
+        drop = None
+        if bounds is not None:  # rows that certainly fail the depth test are counted, not shaded
+            t = time.perf_counter()
+            drop = bounds.failing(g0, g1)
+            if drop.any():
+                ctx.fb.count_failed(int(n_frag[g0:g1][drop].sum()))
+            else:
+                drop = None
+            ctx.timings["framebuffer"] += time.perf_counter() - t
+        frags = batch.expand(rows, g0, g1, drop)
+        if len(frags) == 0:
+            continue
+        prim = frags.per_fragment(row_prim[frags.used])
+        dedupe: Any = True
+        if shared is not None:
+            repeat = shared[frags.used]
+            dedupe = frags.per_fragment(repeat) if repeat.any() else False
+        yield frags, prim, dedupe
 
 
 def _fit(a: np.ndarray, v: int) -> np.ndarray:

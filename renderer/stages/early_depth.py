@@ -67,11 +67,16 @@ def _gamma(k: int, dtype: np.dtype) -> float:
     return k * u / (1 - k * u)
 
 
-def stored_range(s: Setup, rows: Rows, r: np.ndarray, prec: Precision, fb: Framebuffer
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def stored_range(s: Setup, rows: Rows, r: np.ndarray, prec: Precision, fb: Framebuffer,
+                 widen: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For the rows ``r`` (indices into ``rows``, each non-empty): the smallest and largest stored
     depth any of their fragments can have (the module docstring's bound), and a mask of the rows
-    where the bound holds (finite, non-degenerate)."""
+    where the bound holds (finite, non-degenerate).
+
+    ``widen`` (per Setup triangle): a bound on |z_float - z_stored_from| for the adaptive
+    precision, which stores the exact depth within that distance of the float one
+    (``paths.adaptive_triangles``, bound ``RZ``); the range is widened by it and by 1e-12 more,
+    which covers the float rounding of the stored value's scaling against the exact one."""
     dt = prec.dtype
     rt = rows.tri[r]
     half = prec.scalar(0.5)
@@ -102,6 +107,10 @@ def stored_range(s: Setup, rows: Rows, r: np.ndarray, prec: Precision, fb: Frame
         slack = 2 * (2 * err) + np.finfo(np.float64).tiny
         z0, z1 = (np.asarray(v, np.float64) for v in z_end)
         lo, hi = np.minimum(z0, z1), np.maximum(z0, z1)
+        if widen is not None:
+            extra = np.asarray(widen, np.float64)[rt]
+            lo = lo - extra - 1e-12 * (1 + np.abs(lo))
+            hi = hi + extra + 1e-12 * (1 + np.abs(hi))
         u = float(np.finfo(np.float64).eps)
         lo = lo - slack - 4 * u * np.abs(lo)
         hi = hi + slack + 4 * u * np.abs(hi)
@@ -146,8 +155,8 @@ class RowBounds:
     for the rest of the chunk at once while the test pays (:class:`Tally`)."""
 
     def __init__(self, fb: Framebuffer, s: Setup, rows: Rows, prec: Precision, may_drop: np.ndarray,
-                 tally: Tally) -> None:
-        self.fb, self.s, self.rows, self.prec, self.tally = fb, s, rows, prec, tally
+                 tally: Tally, widen: np.ndarray | None = None) -> None:
+        self.fb, self.s, self.rows, self.prec, self.tally, self.widen = fb, s, rows, prec, tally, widen
         self.n = np.maximum(rows.xr - rows.xl + 1, 0)
         self.ok = (self.n > 0) & may_drop
         self.lo: np.ndarray | None = None
@@ -163,7 +172,7 @@ class RowBounds:
         self.done[g0:g1] = True
         if not len(r):
             return
-        lo, hi, ok = stored_range(self.s, self.rows, r, self.prec, self.fb)
+        lo, hi, ok = stored_range(self.s, self.rows, r, self.prec, self.fb, self.widen)
         if self.lo is None:
             self.lo, self.hi = np.zeros(len(self.done), lo.dtype), np.zeros(len(self.done), hi.dtype)
         self.lo[r], self.hi[r] = lo, hi
