@@ -460,12 +460,14 @@ class Shader:
         out = np.empty((len(q[0]), 4), dtype=q[0].dtype)
         k = len(chans)
         with np.errstate(divide="ignore", invalid="ignore"):
-            for ch in range(4):
-                if self._ones[ch]:  # 1 q0 + 1 q1 + 1 q2 is the denominator itself, bit for bit
-                    out[:, ch] = denom / denom
-                    continue
-                j = chans.index(ch)
-                out[:, ch] = (q[0] * v[3 + j] + q[1] * v[3 + k + j] + q[2] * v[3 + 2 * k + j]) / denom
+            if k < 4:  # 1 q0 + 1 q1 + 1 q2 is the denominator itself, bit for bit
+                ones = denom / denom
+                for ch in range(4):
+                    if self._ones[ch]:
+                        out[:, ch] = ones
+            if k:  # every other channel at once, (k, m), the same operations per value
+                out[:, chans] = ((q[0] * v[3:3 + k] + q[1] * v[3 + k:3 + 2 * k] + q[2] * v[3 + 2 * k:3 + 3 * k])
+                                 / denom).T
         return out if pick is None else out[pick]
 
 
