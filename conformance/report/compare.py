@@ -30,7 +30,8 @@ from markupsafe import Markup
 
 from .artifacts import record_folder, write_atomic
 from .data import load_results
-from .writer import FAILURES, TEMPLATES, VERDICT_ORDER, environment, pair_rows, palette, verdict_rank
+from .templating import TEMPLATES, environment
+from .writer import FAILURES, VERDICT_ORDER, pair_rows, palette, verdict_rank
 
 KINDS = ("regressed", "worse", "changed", "better", "added", "gone", "same")
 COUNTED = ("color_mismatch", "depth_mismatch", "tolerated", "max_color_diff", "max_depth_units")

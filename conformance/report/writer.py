@@ -33,8 +33,8 @@ from . import heatmaps
 from .artifacts import MISSING, PALETTE, SCENE_SOURCE, record_folder, write_atomic
 from .data import SceneFiles, pixel_payload
 from .glance import D24_UNITS, mismatch_pixels, thumbnail_png
+from .templating import TEMPLATES, environment
 
-TEMPLATES = Path(__file__).resolve().parent.parent / "templates"
 FAILURES = tuple(str(o) for o in RUN_ORDER if not o.passes)  # what the report counts as a failure
 # display order, worst first (conformance.run.scene_verdict orders pair verdicts the same way)
 VERDICT_ORDER = tuple(str(o) for o in RUN_ORDER)  # worst first (conformance.outcomes)
@@ -472,34 +472,6 @@ def index_view(meta: dict[str, Any], records: list[dict[str, Any]], safes: list[
 
 
 # --- rendering ----------------------------------------------------------------------------------
-
-def environment():
-    import jinja2
-
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=True,
-                             undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
-                             keep_trailing_newline=True)
-    env.filters["num"] = _num
-    env.filters["fixed"] = _fixed
-    env.filters["signed"] = lambda v: "–" if v is None else ("+" if v >= 0 else "−") + _fixed(abs(v))
-    return env
-
-
-def _fixed(v: Any) -> str:
-    """A difference or bound in its buffer's units, to two decimals at most ('41.25', '3', '16777215')."""
-    if v is None:
-        return "–"
-    text = f"{float(v):.2f}".rstrip("0").rstrip(".")
-    return "0" if text in ("-0", "") else text
-
-
-def _num(v: Any, digits: int = 4) -> str:
-    if v is None:
-        return "–"
-    if isinstance(v, float):
-        return "0" if v == 0 else f"{v:.{digits}g}"
-    return str(v)
-
 
 def _pixels_js(key: str, payload: dict[str, Any]) -> str:
     """pixels.js beside a scene page: a script, not JSON, because file:// pages cannot fetch()."""
