@@ -21,6 +21,7 @@ from renderer.options import CHOICES
 from ..config import BackendsError, RunConfig, check_level, parse_backends
 from ..sweeps.charts import write_html
 from ..sweeps.generators import SWEEPS, write_scenes
+from ..sweeps.pages import write_point_pages
 from ..sweeps.runner import run_sweep
 from ..sweeps.summary import SweepSummary, exit_status, write_document
 from .common import app, checked, drive, fail
@@ -122,6 +123,9 @@ def sweep_cmd(
             summaries[n] = run_sweep(SWEEPS[n], runner, report, points, precs, seed, resume, timeout,
                                      lambda rec: typer.echo(_point_line(rec)),
                                      values=list(SWEEPS[n].highlights) if highlights else None, pool=pool)
+        if pool is not None:  # the pool's workers rendered the points; this process's GL workers were closed
+            runner.start()
+        write_point_pages(report, summaries, runner, timeout, typer.echo)  # what sweeps.html links
         return summaries, meta
 
     summaries, meta = drive(config, work, jobs=jobs, dask=dask, task="sweep",
