@@ -420,40 +420,67 @@ def format_scene(rec: dict[str, Any]) -> str:
 # --- the report -------------------------------------------------------------------------------------
 
 ZERO_AT = 0.3  # where "no pixel differs" is drawn on the log axis
+MARKERS = {"float32": "o", "float64": "s", "exact": "D", "adaptive": "*"}
+
+
+def _ms_axis(ax: Any) -> None:
+    """A log axis of milliseconds labelled as numbers (0.5, 2, 20), not as powers of ten."""
+    from matplotlib.ticker import FuncFormatter
+
+    from .report.templating import human
+
+    def minor(v: float, _: Any) -> str:  # label 2 and 5 between the powers of ten
+        lead = round(v / 10 ** math.floor(math.log10(v))) if v > 0 else 0
+        return human(v, 3) if lead in (2, 5) else ""
+
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: human(v, 3)))
+    ax.xaxis.set_minor_formatter(FuncFormatter(minor))
 
 
 def plot_tradeoff(doc: dict[str, Any], path: Path) -> None:
+    """Time against error: a point per scene and mode (colour = scene, marker = mode), and llvmpipe, the
+    GL reference, as a dashed vertical line at its median time per scene in the scene's colour."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    from .report.templating import SERIES, human
 
     fig, ax = plt.subplots(figsize=(7.5, 5), dpi=110)
-    markers = {"float32": "o", "float64": "s", "exact": "D", "adaptive": "*"}
-    colours = plt.get_cmap("tab10")
     for i, rec in enumerate(doc["scenes"]):
+        colour = SERIES[i % len(SERIES)]
+        if rec.get("llvmpipe"):
+            x = rec["llvmpipe"]["median_s"] * 1000
+            ax.axvline(x, color=colour, linestyle="--", linewidth=1.4, zorder=1)
+            ax.annotate(" llvmpipe", (x, 0.99), xycoords=("data", "axes fraction"), rotation=90, fontsize=7,
+                        ha="right", va="top", color=colour)
         for m, r in rec["modes"].items():
             if "skipped" in r or "vs_exact" not in r:
                 continue
             err = r["vs_exact"]["pixels"]
-            ax.scatter(r["median_s"] * 1000, err if err > 0 else ZERO_AT, marker=markers.get(m, "o"),
-                       color=colours(i), s=80 if m == "adaptive" else 40, edgecolor="k", linewidth=0.5,
-                       label=None)
-    for i, rec in enumerate(doc["scenes"]):
-        ax.scatter([], [], color=colours(i), marker="s", label=rec["scene"])
-    for m, mk in markers.items():
-        ax.scatter([], [], color="w", edgecolor="k", marker=mk, label=m)
+            ax.scatter(r["median_s"] * 1000, err if err > 0 else ZERO_AT, marker=MARKERS.get(m, "o"),
+                       color=colour, s=80 if m == "adaptive" else 40, edgecolor="k", linewidth=0.5, zorder=3)
+    handles = [Line2D([], [], color=SERIES[i % len(SERIES)], marker="s", linestyle="none", label=rec["scene"])
+               for i, rec in enumerate(doc["scenes"])]
+    handles += [Line2D([], [], color="w", markeredgecolor="k", marker=mk, linestyle="none", label=m)
+                for m, mk in MARKERS.items() if m in doc["meta"].get("modes", MARKERS)]
+    if any(rec.get("llvmpipe") for rec in doc["scenes"]):
+        handles.append(Line2D([], [], color="k", linestyle="--", label="llvmpipe (GL reference): median time, "
+                              "per scene in its colour"))
     ax.set_xscale("log")
     ax.set_yscale("log")
+    _ms_axis(ax)
     ax.axhline(ZERO_AT, color="0.8", lw=0.8, zorder=0)
     errs = [r["vs_exact"]["pixels"] for rec in doc["scenes"] for r in rec["modes"].values() if "vs_exact" in r]
     top = max(1, int(math.ceil(math.log10(max(errs + [10]) * 3))))
     ax.set_ylim(ZERO_AT / 2, 10 ** top)
     ax.set_yticks([ZERO_AT] + [10 ** k for k in range(0, top + 1)])
-    ax.set_yticklabels(["0"] + [f"$10^{k}$" for k in range(0, top + 1)])
-    ax.set_xlabel("median wall time per frame (ms, log)")
+    ax.set_yticklabels(["0"] + [human(10 ** k) for k in range(0, top + 1)])
+    ax.set_xlabel("median wall time per frame (ms, log scale)")
     ax.set_ylabel("pixels differing from exact (colour, coverage, id or depth; log)")
     ax.set_title(f"speed against accuracy ({doc['meta']['profile']} profile)")
-    ax.legend(fontsize=7, ncol=2, loc="upper right")
+    ax.legend(handles=handles, fontsize=7, ncol=2, loc="upper right")
     ax.grid(True, which="both", alpha=0.2)
     fig.tight_layout()
     fig.savefig(path)
@@ -465,6 +492,8 @@ def plot_scaling(doc: dict[str, Any], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .report.templating import GREY, OKABE_ITO
+
     sc = doc["scaling"]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=110)
     for ax, key, label in ((axes[0], "triangles", f"triangles (mesh at {sc.get('resolution', 1024)}^2)"),
@@ -472,17 +501,17 @@ def plot_scaling(doc: dict[str, Any], path: Path) -> None:
         pts = sc[key]["points"]
         x = np.array([p[key] for p in pts], float)
         y = np.array([p["median_s"] for p in pts], float) * 1000
-        ax.loglog(x, y, "o-", label="float64")
+        ax.loglog(x, y, "o-", color=OKABE_ITO["blue"], label="float64, measured")
         k = sc[key]["exponent"]
         c = np.exp(np.mean(np.log(y) - k * np.log(x)))
-        ax.loglog(x, c * x ** k, "--", color="0.6", label=f"power fit: time ~ n^{k:.2f}")
+        ax.loglog(x, c * x ** k, "--", color=GREY, label=f"power fit: time ~ n^{k:.2f}")
         a, b = sc[key]["affine_fixed_s"] * 1000, sc[key]["affine_per_unit_s"] * 1000
         xx = np.geomspace(x[0], x[-1], 50)
         per = f"{b * 1e3:.2f} us" if key == "triangles" else f"{b * 1e6:.0f} ns"
-        ax.loglog(xx, np.maximum(a + b * xx, 1e-3), "-", color="0.3", lw=0.8,
+        ax.loglog(xx, np.maximum(a + b * xx, 1e-3), "-", color=OKABE_ITO["vermillion"], lw=0.8,
                   label=f"linear fit: {a:.0f} ms + {per} x n")
         ax.set_xlabel(label)
-        ax.set_ylabel("median time (ms)")
+        ax.set_ylabel("median time (ms, log scale)")
         ax.legend(fontsize=8)
         ax.grid(True, which="both", alpha=0.2)
     fig.tight_layout()
@@ -490,78 +519,40 @@ def plot_scaling(doc: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def _report_rows(doc: dict[str, Any]) -> list[dict[str, Any]]:
+    """The table: per scene a row per mode, then llvmpipe's (the reference)."""
+    rows = []
+    for rec in doc["scenes"]:
+        blank = {"scene": rec["scene"], "skipped": "", "gl": None, "r": {}, "ve": {}, "vg": {}, "fallbacks": ""}
+        for m, r in rec["modes"].items():
+            if "skipped" in r:
+                rows.append({**blank, "mode": m, "skipped": r["skipped"]})
+                continue
+            ad = r.get("adaptive")
+            fallbacks = ", ".join(f"{ad.get('exact_' + k, 0)}/{ad.get(k, 0)} {what}" for k, what in (
+                ("primitives", "primitives"), ("edge_tests", "edge tests"), ("depths", "depths"),
+                ("colors", "colours"))) if ad else ""
+            rows.append({**blank, "mode": m, "r": r, "ve": r.get("vs_exact", {}), "vg": r.get("vs_llvmpipe", {}),
+                         "fallbacks": fallbacks})
+        if rec.get("llvmpipe"):
+            rows.append({**blank, "mode": "llvmpipe", "gl": rec["llvmpipe"]})
+    return rows
+
+
 def write_report(doc: dict[str, Any], out: Path) -> Path:
-    """DIR/bench.html with DIR/bench.png (and DIR/bench-scaling.png), DIR/bench.json."""
-    import html
+    """DIR/bench.html with DIR/bench.png (and DIR/bench-scaling.png), DIR/bench.json; the page in the run
+    report's template and style (``conformance/templates/bench.html``)."""
+    from .report.artifacts import write_atomic
+    from .report.templating import render_page
 
     out.mkdir(parents=True, exist_ok=True)
     plot_tradeoff(doc, out / "bench.png")
     (out / "bench.json").write_text(json.dumps(doc, indent=1, default=str) + "\n")
-    rows = []
-    for rec in doc["scenes"]:
-        gl = rec.get("llvmpipe")
-        for m, r in rec["modes"].items():
-            if "skipped" in r:
-                rows.append(f"<tr><td>{html.escape(rec['scene'])}</td><td>{m}</td><td colspan=9>skipped: "
-                            f"{html.escape(r['skipped'])}</td></tr>")
-                continue
-            ve, vg = r.get("vs_exact", {}), r.get("vs_llvmpipe", {})
-            ad = r.get("adaptive")
-            fb = (f"<br><small>exact fallbacks: {ad.get('exact_primitives', 0)}/{ad.get('primitives', 0)} primitives, "
-                  f"{ad.get('exact_edge_tests', 0)}/{ad.get('edge_tests', 0)} edge tests, "
-                  f"{ad.get('exact_depths', 0)}/{ad.get('depths', 0)} depths, "
-                  f"{ad.get('exact_colors', 0)}/{ad.get('colors', 0)} colours</small>") if ad else ""
-            peak = f"{r['peak_mib']:.1f}" if r.get("peak_mib") is not None else "-"
-            ratio = f"{r['ratio_llvmpipe']:.1f}" if r.get("ratio_llvmpipe") is not None else "-"
-            rows.append(
-                f"<tr><td>{html.escape(rec['scene'])}</td><td>{m}{fb}</td><td>{r['median_s'] * 1000:.2f}</td>"
-                f"<td>{r['min_s'] * 1000:.2f}-{r['max_s'] * 1000:.2f}</td><td>{r['fragments_per_s']:.3g}</td>"
-                f"<td>{r['primitives_per_s']:.3g}</td><td>{peak}</td>"
-                f"<td>{ve.get('pixels', '-')} ({ve.get('reference', '-')})</td>"
-                f"<td>{ve.get('max_depth_diff_units', 0):.1f}</td><td>{ratio}</td>"
-                f"<td>{html.escape(vg.get('verdict', '-'))}: {html.escape(_fmt_counts(vg.get('color', {})))}</td></tr>")
-        if gl:
-            rows.append(f"<tr class=gl><td>{html.escape(rec['scene'])}</td><td>llvmpipe</td>"
-                        f"<td>{gl['median_s'] * 1000:.2f}</td><td>{gl['min_s'] * 1000:.2f}-{gl['max_s'] * 1000:.2f}</td>"
-                        f"<td colspan=5>round trip through the worker {gl['round_trip_median_s'] * 1000:.2f} ms</td>"
-                        f"<td>1</td><td></td></tr>")
-    extra = ""
     if "scaling" in doc:
         plot_scaling(doc, out / "bench-scaling.png")
-        sc = doc["scaling"]
-        extra += ("<h2>Cost growth (float64)</h2><img src='bench-scaling.png'>"
-                  f"<p>time ~ triangles<sup>{sc['triangles']['exponent']:.2f}</sup> "
-                  f"(last three points: {sc['triangles']['exponent_upper']:.2f}; "
-                  f"{sc['triangles']['affine_per_unit_s'] * 1e6:.2f} us per triangle), "
-                  f"time ~ pixels<sup>{sc['pixels']['exponent']:.2f}</sup> (last three points: "
-                  f"{sc['pixels']['exponent_upper']:.2f}; {sc['pixels']['affine_per_unit_s'] * 1e9:.1f} ns per pixel)</p>")
-    if "huge" in doc and "seconds" in doc["huge"]:
-        h = doc["huge"]
-        extra += (f"<h2>Memory</h2><p>{h['triangles']:,} triangles at {h['width']}x{h['height']} in {h['precision']}: "
-                  f"{h['seconds']:.1f} s, peak resident memory {h['peak_rss_mib']:.0f} MiB of the process "
-                  f"(the scene alone {h['rss_after_scene_mib']:.0f} MiB), budget 1024 MiB: "
-                  f"{'within' if h['within_budget'] else 'OVER'}</p>")
-    meta = doc["meta"]
-    page = f"""<!doctype html><meta charset=utf-8><title>conform bench</title>
-<style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse;font-size:13px}}
-td,th{{border:1px solid #ccc;padding:3px 6px;text-align:right}} td:first-child,td:nth-child(2){{text-align:left}}
-tr.gl{{background:#eef}}</style>
-<h1>Speed against accuracy</h1>
-<p>{html.escape(meta['date'])} &middot; <code>{html.escape(meta['command'])}</code> &middot; profile {meta['profile']},
-{meta['repeat']} runs per mode (exact: {meta['exact_repeat']}) &middot; {html.escape(str(meta['platform']))},
-{meta['cpus']} CPUs &middot; llvmpipe: {html.escape(str((meta.get('gl') or {}).get('GL_RENDERER')))},
-context creation {(meta.get('gl_context_creation_s') or 0) * 1000:.0f} ms</p>
-<img src="bench.png">
-<p>One point per scene and mode; "0" means no pixel differs from the exact mode. llvmpipe times are
-in-worker: both passes (colour and depth, then primitive ids), drawn and read back. Ratios are
-software median / llvmpipe median, measured side by side.</p>
-<table><tr><th>scene</th><th>mode</th><th>median ms</th><th>min-max ms</th><th>fragments/s</th>
-<th>primitives/s</th><th>peak MiB</th><th>pixels differing from exact</th><th>max |dz| (units)</th>
-<th>x llvmpipe</th><th>vs llvmpipe (colour verdicts)</th></tr>
-{''.join(rows)}</table>
-{extra}
-"""
-    (out / "bench.html").write_text(page)
+    huge = doc.get("huge") if "seconds" in (doc.get("huge") or {}) else None
+    write_atomic(out / "bench.html", render_page("bench.html", meta=doc["meta"], rows=_report_rows(doc),
+                                                  scaling=doc.get("scaling"), huge=huge))
     return out / "bench.html"
 
 
