@@ -396,10 +396,10 @@ def test_bad_samples_option_exits_2():
     assert runner.invoke(app, ["matrices", "--samples", "0"]).exit_code == 2
 
 
-def test_the_plain_html_renderer_escapes_and_needs_no_jinja(full_run):
+def test_the_page_escapes_what_it_shows(full_run):
     from conformance.matrices import report
     _, doc, _ = full_run
     doc = json.loads(json.dumps(doc))
     doc["checks"][0]["summary"] = "<b>x</b>"
-    page = report._plain_section(doc, report._view(doc))
-    assert "&lt;b&gt;x&lt;/b&gt;" in page and "<pre>" in page and "http" not in page
+    page = report.html_page(doc)
+    assert "&lt;b&gt;x&lt;/b&gt;" in page and '<pre class="formula">' in page and "http://" not in page
