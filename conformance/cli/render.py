@@ -7,7 +7,6 @@ unavailable, 4 it crashed or failed.
 
 from __future__ import annotations
 
-import html
 import io
 import json
 import time
@@ -26,6 +25,7 @@ from ..config import scene_paths
 from ..limits import DEFAULT_MEMORY_BUDGET, preflight
 from ..outcomes import Exit
 from ..report.artifacts import assign_folders, write_atomic
+from ..report.templating import render_page
 from ..scene_loader import SceneError, load_scene
 from ..terminal import echo, error
 from ..watchdog import SoftwareTimeout, watchdog
@@ -185,12 +185,10 @@ def _render_gl(sc: Scene, backend: str, device: int | None, out: Path) -> int:
 
 
 def _index_html(rows: list, opts: RenderOptions) -> str:
-    items = "\n".join(
-        f'<tr><td><img src="{html.escape(folder)}/color.png" width="{min(4 * sc.width, 256)}" '
-        f'style="image-rendering: pixelated"></td><td><b>{html.escape(sc.name)}</b><br>'
-        f'{html.escape(sc.description)}<br><small>{html.escape(", ".join(sc.features))}</small></td>'
-        f'<td>{int(fr.coverage.sum())} px<br>{fr.timings["total"] * 1000:.1f} ms</td></tr>'
-        for sc, fr, folder in rows)
-    return (f"<!doctype html><meta charset=utf-8><title>software renderer: bundled scenes</title>"
-            f"<h1>Bundled scenes, software renderer</h1><p>options: {html.escape(json.dumps(opts.to_dict()))}"
-            f"<br>generated {time.strftime('%Y-%m-%d %H:%M:%S')}</p><table border=1 cellpadding=4>{items}</table>\n")
+    """OUT/index.html of ``render-suite``: each scene's frame, description and counts, in the run report's
+    template and style (``conformance/templates/render_suite.html``)."""
+    scenes = [{"name": sc.name, "description": sc.description, "features": list(sc.features), "src": f"{folder}/color.png",
+               "folder": folder, "width": min(4 * sc.width, 256), "pixels": int(fr.coverage.sum()),
+               "ms": fr.timings["total"] * 1000} for sc, fr, folder in rows]
+    return render_page("render_suite.html", scenes=scenes, options=sorted(opts.to_dict().items()),
+                       generated=time.strftime("%Y-%m-%d %H:%M:%S"))
