@@ -140,13 +140,13 @@ def _args(values: Sequence[Any]) -> str:
     return ", ".join(human(float(v)) for v in values)
 
 
-def _mesa_row(m: dict[str, Any]) -> list[str]:
-    if "max_ulp_vs_exact" not in m:
-        vs_exact = m.get("note", "")
-    else:
-        vs_exact = human(m["max_ulp_vs_exact"]) if m["max_ulp_vs_exact"] is not None else "non-finite"
-    return [m["case"], _args(m["params"]), human(m.get("max_ulp_readback_vs_model")), vs_exact,
-            human(m.get("max_ulp_vs_inputs32")), human(m.get("max_rel_error_vs_exact"), 3)]
+def _mesa_row(m: dict[str, Any]) -> dict[str, Any]:
+    """A row of the ulp table; ``note``: why there is no ulp count against the exact matrix (a refusal)."""
+    vs_exact = m.get("max_ulp_vs_exact")
+    return {"case": m["case"], "args": _args(m["params"]), "readback": human(m.get("max_ulp_readback_vs_model")),
+            "note": m.get("note", "") if "max_ulp_vs_exact" not in m else "",
+            "vs_exact": human(vs_exact) if vs_exact is not None else "non-finite",
+            "vs_inputs": human(m.get("max_ulp_vs_inputs32")), "rel": human(m.get("max_rel_error_vs_exact"), 3)}
 
 
 def _cond_row(c: dict[str, Any]) -> list[str]:
