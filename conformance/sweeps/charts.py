@@ -55,7 +55,7 @@ def gl_only(pair: str) -> bool:
     return "software" not in pair.split("-")
 
 
-def _pair_series(s: SweepSummary, kind: str, verdict: str) -> list[tuple[str, str, np.ndarray]]:
+def pair_series(s: SweepSummary, kind: str, verdict: str) -> list[tuple[str, str, np.ndarray]]:
     """(mode, pair, counts) of a verdict panel: 0 wherever the pair ran in the mode without that verdict,
     NaN (a gap) where it did not run; a GL-only pair once, in the first mode it ran in."""
     nan = np.full(s.bins, np.nan)
@@ -98,7 +98,7 @@ def panels(s: SweepSummary) -> tuple[list[tuple[str, str, str]], list[str]]:
     drawn, skipped = [], []
     for kind, verdict in present:
         title = f"{'depth' if kind == 'depth' else 'colour'} verdict '{verdict}' (pixels{binned})"
-        if _all_zero(_pair_series(s, kind, verdict)):
+        if _all_zero(pair_series(s, kind, verdict)):
             skipped.append(f"No pixel has the {'depth' if kind == 'depth' else 'colour'} verdict '{verdict}': "
                            f"all {s.count} points exactly 0 in every precision and pair.")
         else:
@@ -130,7 +130,7 @@ def _plot_panel(ax: Any, s: SweepSummary, xs: list[float], kind: str, verdict: s
                         label=f"{name} (GL, float32) vs exact: coverage")
         return
     pairs = list(s.pairs)
-    for mode, pair, ys in _pair_series(s, kind, verdict):
+    for mode, pair, ys in pair_series(s, kind, verdict):
         color = PAIR_COLOR[pairs.index(pair) % len(PAIR_COLOR)] if len(pairs) <= len(PAIR_COLOR) \
             else SERIES[pairs.index(pair) % len(SERIES)]
         if gl_only(pair):
@@ -174,7 +174,8 @@ def chart(s: SweepSummary, path: Path) -> Path:
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
         top = max((float(np.nanmax(line.get_ydata())) for line in ax.get_lines()
                    if np.isfinite(np.asarray(line.get_ydata(), float)).any()), default=0.0)
-        ax.set_ylim(0, max(1.0, top * 1.08))
+        hi = max(1.0, top * 1.08)
+        ax.set_ylim(-0.03 * hi, hi)  # a line at 0 stays visible above the axis
         ax.tick_params(labelsize=7)
         ax.set_xlabel(f"{sweep.parameter} ({'log scale' if log else 'the sweep values, in order'})", fontsize=8)
         ax.set_ylabel("pixels" + (" (largest per bin)" if s.binned else ""), fontsize=8)
