@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -28,7 +27,7 @@ from conformance.report.artifacts import record_folder
 from conformance.report import load_results, write_report
 from conformance.report.data import SceneFiles, pixel_payload
 from conformance.report.heatmaps import ZERO, choose_scale, colorbar_png, heatmap_rgb
-from tests.browser import check_clean, visit
+from tests.browser import check_clean, start_chromium, visit
 from tests.paths import ROOT, SCENES
 
 BUNDLED = ["rgb-triangle", "textbook-oblique-perspective", "line-loop-flat"]
@@ -300,24 +299,9 @@ def test_shared_folder_name_is_reported_not_mixed(run, tmp_path):
 
 # --- in a browser -------------------------------------------------------------------------------
 
-CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
-
-
 @pytest.fixture(scope="module")
 def browser():
-    from selenium import webdriver  # the test extra; scripts/setup.sh installs it
-
-    if not CHROMIUM or not CHROMEDRIVER:  # fail loudly: scripts/setup.sh installs both
-        pytest.fail("needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver)")
-    from selenium.webdriver.chrome.service import Service
-
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-              "--window-size=1400,1000"):
-        opts.add_argument(a)
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
-    driver = webdriver.Chrome(options=opts, service=Service(CHROMEDRIVER))
+    driver = start_chromium(1400, 1000)
     yield driver
     driver.quit()
 

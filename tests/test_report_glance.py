@@ -26,11 +26,10 @@ from conformance.report.artifacts import MISSING, PALETTE
 from conformance.report.glance import thumbnail
 from conformance.scene_text import pixel_grid
 from conformance.tolerance import CODE, VERDICTS
-from tests.browser import check_clean, visit
+from tests.browser import check_clean, start_chromium, visit
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
-CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 
 
 # tests/test_report.py's helpers (pytest imports test modules with importlib: no sibling imports)
@@ -132,21 +131,7 @@ def suite(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def laptop():
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    if not CHROMIUM or not CHROMEDRIVER:
-        pytest.fail("needs Debian's chromium and chromium-driver (apt-get install chromium chromium-driver)")
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = CHROMIUM
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-              "--hide-scrollbars", f"--window-size={LAPTOP[0]},{LAPTOP[1]}"):
-        opts.add_argument(a)
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
-    driver = webdriver.Chrome(options=opts, service=Service(CHROMEDRIVER))
-    # the viewport, not the window, is 1366 x 768
-    w, h = driver.execute_script("return [window.outerWidth - window.innerWidth, window.outerHeight - window.innerHeight]")
-    driver.set_window_size(LAPTOP[0] + w, LAPTOP[1] + h)
+    driver = start_chromium(*LAPTOP, viewport=True, hide_scrollbars=True)  # the viewport, not the window, is 1366 x 768
     yield driver
     driver.quit()
 
