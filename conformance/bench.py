@@ -423,20 +423,6 @@ ZERO_AT = 0.3  # where "no pixel differs" is drawn on the log axis
 MARKERS = {"float32": "o", "float64": "s", "exact": "D", "adaptive": "*"}
 
 
-def _ms_axis(ax: Any) -> None:
-    """A log axis of milliseconds labelled as numbers (0.5, 2, 20), not as powers of ten."""
-    from matplotlib.ticker import FuncFormatter
-
-    from .report.templating import human
-
-    def minor(v: float, _: Any) -> str:  # label 2 and 5 between the powers of ten
-        lead = round(v / 10 ** math.floor(math.log10(v))) if v > 0 else 0
-        return human(v, 3) if lead in (2, 5) else ""
-
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: human(v, 3)))
-    ax.xaxis.set_minor_formatter(FuncFormatter(minor))
-
-
 def plot_tradeoff(doc: dict[str, Any], path: Path) -> None:
     """Time against error: a point per scene and mode (colour = scene, marker = mode), and llvmpipe, the
     GL reference, as a dashed vertical line at its median time per scene in the scene's colour."""
@@ -445,7 +431,7 @@ def plot_tradeoff(doc: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.lines import Line2D
 
-    from .report.templating import SERIES, human
+    from .report.templating import SERIES, human, log_axis_labels
 
     fig, ax = plt.subplots(figsize=(7.5, 5), dpi=110)
     for i, rec in enumerate(doc["scenes"]):
@@ -470,7 +456,7 @@ def plot_tradeoff(doc: dict[str, Any], path: Path) -> None:
                               "per scene in its colour"))
     ax.set_xscale("log")
     ax.set_yscale("log")
-    _ms_axis(ax)
+    log_axis_labels(ax.xaxis)
     ax.axhline(ZERO_AT, color="0.8", lw=0.8, zorder=0)
     errs = [r["vs_exact"]["pixels"] for rec in doc["scenes"] for r in rec["modes"].values() if "vs_exact" in r]
     top = max(1, int(math.ceil(math.log10(max(errs + [10]) * 3))))

@@ -108,6 +108,21 @@ def signed(v: Any) -> str:
     return "–" if v is None else ("+" if v >= 0 else "−") + fixed(abs(v))
 
 
+def log_axis_labels(axis: Any) -> None:
+    """A matplotlib log axis labelled with numbers for people (``0.5``, ``20``, ``1e15``), not ``2×10^0``;
+    2 and 5 between the powers of ten where the axis spans two decades at most (more would crowd it)."""
+    from matplotlib.ticker import FuncFormatter
+
+    def minor(v: float, _: Any) -> str:
+        lo, hi = axis.get_view_interval()
+        if v <= 0 or lo <= 0 or math.log10(hi / lo) > 2:
+            return ""
+        return human(v, 3) if round(v / 10 ** math.floor(math.log10(v))) in (2, 5) else ""
+
+    axis.set_major_formatter(FuncFormatter(lambda v, _: human(v, 3)))
+    axis.set_minor_formatter(FuncFormatter(minor))
+
+
 def environment():
     """The Jinja2 environment over ``conformance/templates/`` (autoescaped, undefined names are errors)."""
     import jinja2

@@ -29,14 +29,13 @@ import numpy as np
 from .. import outcomes
 from ..outcomes import Outcome
 from ..report.artifacts import write_atomic
-from ..report.templating import GREY, OKABE_ITO, SERIES, human, render_page
+from ..report.templating import GREY, OKABE_ITO, SERIES, human, log_axis_labels, render_page
 from .generators import SWEEPS
 from .pages import links
 from .summary import KEEP, TABLE_BINS, SweepSummary, summarize_file
 
 MODE_STYLE = {"float32": "-", "float64": "--", "exact": ":", "adaptive": (0, (5, 1, 1, 1))}
 MODE_MARKER = {"float32": "o", "float64": "s", "exact": "^", "adaptive": "D"}
-PAIR_COLOR = SERIES[:3]  # blue, orange, bluish green: the pairs of three backends
 EXACT_COLOR = {"coverage": OKABE_ITO["black"], "owner": OKABE_ITO["reddish purple"], "depth": OKABE_ITO["sky blue"]}
 GL_COLOR = (OKABE_ITO["vermillion"], GREY)
 VERDICT_ORDER = ("mismatch", "edge", "clip", "tie", "line", "point", "color", "depth-order")
@@ -131,14 +130,15 @@ def _plot_panel(ax: Any, s: SweepSummary, xs: list[float], kind: str, verdict: s
         return
     pairs = list(s.pairs)
     for mode, pair, ys in pair_series(s, kind, verdict):
-        color = PAIR_COLOR[pairs.index(pair) % len(PAIR_COLOR)] if len(pairs) <= len(PAIR_COLOR) \
-            else SERIES[pairs.index(pair) % len(SERIES)]
+        i = pairs.index(pair)
+        color = SERIES[i % len(SERIES)]  # three backends: blue, orange, bluish green
+        width = 1.0 + 0.8 * max(0, 2 - i)  # the first pairs wider: a line drawn over an equal one leaves it seen
         if gl_only(pair):
-            ax.plot(xs, ys, "-", color=color, marker="x", markersize=4 * mark, alpha=0.8,
+            ax.plot(xs, ys, "-", color=color, marker="x", markersize=4 * mark, linewidth=width, alpha=0.9,
                     label=f"{pair} (GL only: the same in every precision)")
             continue
-        ax.plot(xs, ys, linestyle=MODE_STYLE[mode], color=color, marker=MODE_MARKER[mode],
-                markersize=(3 + 1.5 * modes.index(mode)) * mark, alpha=0.75,
+        ax.plot(xs, ys, linestyle=MODE_STYLE[mode], color=color, marker=MODE_MARKER[mode], linewidth=width,
+                markersize=(3 + 1.5 * modes.index(mode)) * mark, alpha=0.9,
                 markerfacecolor="none" if mode != "float32" else None, label=f"{mode} {pair}")
 
 
@@ -167,6 +167,7 @@ def chart(s: SweepSummary, path: Path) -> Path:
             ax.plot(rej, [0] * len(rej), "kx", markersize=8, linestyle="none", label="rejected (loader refused)")
         if log:
             ax.set_xscale("log")
+            log_axis_labels(ax.xaxis)
         else:
             step = max(1, math.ceil(len(xs) / 40))
             ax.set_xticks(xs[::step])
@@ -176,7 +177,7 @@ def chart(s: SweepSummary, path: Path) -> Path:
                    if np.isfinite(np.asarray(line.get_ydata(), float)).any()), default=0.0)
         hi = max(1.0, top * 1.08)
         ax.set_ylim(-0.03 * hi, hi)  # a line at 0 stays visible above the axis
-        ax.tick_params(labelsize=7)
+        ax.tick_params(which="both", labelsize=7)
         ax.set_xlabel(f"{sweep.parameter} ({'log scale' if log else 'the sweep values, in order'})", fontsize=8)
         ax.set_ylabel("pixels" + (" (largest per bin)" if s.binned else ""), fontsize=8)
         ax.grid(alpha=0.3)
@@ -191,8 +192,9 @@ def chart(s: SweepSummary, path: Path) -> Path:
     binned = f"\n{s.count} points in {s.bins} bins: each mark is the largest count of its bin" if s.binned else ""
     fig.suptitle(f"sweep {sweep.name}: {sweep.description}{binned}", fontsize=10, wrap=True)
     rows_of_legend = math.ceil(len(labels) / ncol_legend)
-    bottom = min(0.45, (0.13 * rows_of_legend + 0.1) / (3.1 * nrow + 0.6))
-    fig.tight_layout(rect=(0, bottom, 1, 0.93 if s.binned else 0.95))
+    height = 3.1 * nrow + 0.6  # inches: the title and the legend take the same room at any number of panels
+    bottom = min(0.45, (0.13 * rows_of_legend + 0.1) / height)
+    fig.tight_layout(rect=(0, bottom, 1, 1 - (0.5 if s.binned else 0.35) / height))
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=90)
     plt.close(fig)

@@ -75,7 +75,7 @@ def write_point_pages(report: Path, summaries: dict[str, SweepSummary], runner: 
         recs = not_ok(report, s)
         if not recs:
             continue
-        echo(f"  {name}: scene pages for {len(recs)} points that are not ok ...")
+        echo(f"  {name}: scene pages for {len(recs)} point{'s' if len(recs) != 1 else ''} that are not ok ...")
         precisions = list((s.meta or {}).get("precisions") or s.modes or PRECISIONS)
         pages = _SweepPages(folder.resolve(), name, precisions, runner, timeout)
         for rec in recs:
