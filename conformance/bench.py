@@ -478,7 +478,7 @@ def plot_scaling(doc: dict[str, Any], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .report.templating import GREY, OKABE_ITO
+    from .report.templating import GREY, OKABE_ITO, log_axis_labels
 
     sc = doc["scaling"]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=110)
@@ -496,6 +496,8 @@ def plot_scaling(doc: dict[str, Any], path: Path) -> None:
         per = f"{b * 1e3:.2f} us" if key == "triangles" else f"{b * 1e6:.0f} ns"
         ax.loglog(xx, np.maximum(a + b * xx, 1e-3), "-", color=OKABE_ITO["vermillion"], lw=0.8,
                   label=f"linear fit: {a:.0f} ms + {per} x n")
+        log_axis_labels(ax.xaxis)
+        log_axis_labels(ax.yaxis)
         ax.set_xlabel(label)
         ax.set_ylabel("median time (ms, log scale)")
         ax.legend(fontsize=8)
