@@ -96,6 +96,7 @@ class Runner:
         self.config = config
         self.stages = stages  # the software renderer's stage table (renderer.stage_table)
         self.workers: dict[str, BackendWorker] = {}
+        self._started = False
         self.gl_info: dict[str, dict[str, Any]] = {}
         self.missing: dict[str, str] = {}
         self.conventions: dict[str, str | None] = {}
@@ -112,6 +113,11 @@ class Runner:
         self.close()
 
     def start(self) -> None:
+        """Start the GL workers (and an external implementation); once: a started runner used as a
+        context manager (``with runner:``) keeps its workers."""
+        if self._started:
+            return
+        self._started = True
         impl = self.config.implementation
         for name in self.config.backends:
             if name == SOFTWARE:
@@ -155,6 +161,7 @@ class Runner:
         for w in [*self.workers.values(), *self.externals.values()]:
             w.close()
         self.workers.clear()
+        self._started = False
 
     @property
     def gl_names(self) -> tuple[str, ...]:

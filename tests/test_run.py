@@ -125,3 +125,20 @@ def test_line_interpolation_deviation_as_documented(interpolation, verdict, tmp_
     assert pairs["software-moderngl"]["verdict"] == verdict
     assert pairs["moderngl-osmesa"]["verdict"] == "identical"
     assert out.returncode == (1 if verdict == "mismatch" else 0)
+
+
+def test_a_started_runner_keeps_its_workers():
+    """drive() starts the runner, then uses it as a context manager: the second start must not
+    spawn a second set of GL workers (each is a process and a context)."""
+    from conformance.config import RunConfig
+    from conformance.run import Runner
+
+    runner = Runner(RunConfig(backends=("software", "moderngl")))
+    runner.start()
+    try:
+        first = dict(runner.workers)
+        with runner:
+            assert runner.workers == first and all(runner.workers[k] is first[k] for k in first)
+        assert not runner.workers  # closed by the with block
+    finally:
+        runner.close()
