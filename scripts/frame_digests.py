@@ -42,6 +42,9 @@ VARIANTS = {  # name -> option overrides, rendered in float64 and exact on the b
 }
 
 
+IGNORED_COUNTS: tuple[str, ...] = ()  # --ignore-counts: count keys left out (a path's own counters)
+
+
 def digest(frame) -> str:
     h = hashlib.sha256()
     for a in (frame.color, frame.depth, frame.primitive):
@@ -52,7 +55,7 @@ def digest(frame) -> str:
         h.update(repr((p.id, p.draw, p.kind, p.source)).encode())
         h.update(np.ascontiguousarray(np.asarray(p.vertices, np.float64)).tobytes())
     h.update(repr([(s.name, s.primitives_in, s.primitives_out, sorted(s.details.items())) for s in frame.stages]).encode())
-    h.update(repr(sorted(frame.counts.items())).encode())
+    h.update(repr(sorted((k, v) for k, v in frame.counts.items() if not k.startswith(IGNORED_COUNTS))).encode())
     h.update(repr(frame.notes).encode())
     return h.hexdigest()
 
@@ -81,7 +84,11 @@ def main() -> int:
     ap.add_argument("--exact-bench", default="", help="only these bench scenes (comma-separated), in exact")
     ap.add_argument("--only", default="", help="substring of the keys to render")
     ap.add_argument("--compare", help="a baseline JSON: print the keys that differ")
+    ap.add_argument("--ignore-counts", default="", help="count keys starting with these prefixes (comma-separated) "
+                    "are left out, e.g. adaptive_ (the adaptive path's own counters of its fallbacks)")
     args = ap.parse_args()
+    global IGNORED_COUNTS
+    IGNORED_COUNTS = tuple(p for p in args.ignore_counts.split(",") if p)
     scenes = []
     for p in sorted((ROOT / "scenes").rglob("*.toml")):
         try:
