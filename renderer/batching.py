@@ -28,6 +28,9 @@ class BatchLimits:
                      path (the batched path pays about 2 ms per draw in NumPy calls)
     segments         line segments of a draw clipped and rasterized at once (``paths.batched_lines``)
     min_segments     ``batch="auto"``: line draws of fewer segments take the per-primitive path
+    early_depth      rows certain to fail the depth test left unshaded (``stages.early_depth``):
+                     "auto" where it pays (``early_depth.Tally``), "always", or "never"; the
+                     frames are the same either way
     """
 
     fragments: int = 1 << 14
@@ -36,6 +39,7 @@ class BatchLimits:
     min_primitives: int = 8
     segments: int = 4096
     min_segments: int = 2
+    early_depth: str = "auto"
 
 
 DEFAULT_LIMITS = BatchLimits()

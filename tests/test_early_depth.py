@@ -35,7 +35,10 @@ class CountingFramebuffer(Framebuffer):
 COUNTING = replace(DEFAULT_STAGES, framebuffer=CountingFramebuffer)
 
 
-def _both(scene, opts, limits=BatchLimits()):
+ALWAYS = BatchLimits(early_depth="always")
+
+
+def _both(scene, opts, limits=ALWAYS):
     CountingFramebuffer.dropped = 0
     batched = render(scene, opts, batch=True, stages=COUNTING, limits=limits)
     return render(scene, opts, batch=False, limits=limits), batched, CountingFramebuffer.dropped
@@ -51,7 +54,7 @@ def test_dropped_rows_change_nothing(func: str, precision: str):
         scene = replace(scene, framebuffer=replace(scene.framebuffer, clear_depth=0.0))
     for profile in ("default", "mesa"):
         ref, got, dropped = _both(scene, make_options(profile, precision=precision),
-                                  BatchLimits(fragments=512))
+                                  BatchLimits(fragments=512, early_depth="always"))
         assert_same_frame(ref, got)
         assert dropped > 0.2 * got.counts["depth_failed"], (dropped, got.counts)
 
@@ -69,8 +72,22 @@ def test_clipping_bench_scene_drops_most_failing_fragments(fmt: str):
 def test_identical_on_random_scenes(seed: int):
     scene = random_scene(seed, kinds=("triangles", "triangle_strip", "polygon"))
     for precision in ("float32", "float64"):
-        ref, got, _ = _both(scene, make_options("mesa", precision=precision), BatchLimits(fragments=64))
+        ref, got, _ = _both(scene, make_options("mesa", precision=precision), BatchLimits(fragments=64, early_depth="always"))
         assert_same_frame(ref, got)
+
+
+@pytest.mark.parametrize("mode", ["auto", "never"])
+def test_every_mode_gives_the_same_frame(mode: str):
+    """Whether rows are tried (the tally's choice, speed only) changes no value; "never" drops none."""
+    scene = clipping_scene(n=60, size=128)
+    ref, got, dropped = _both(scene, make_options("mesa", precision="float64"), BatchLimits(early_depth=mode))
+    assert_same_frame(ref, got)
+    assert (dropped == 0) if mode == "never" else (dropped > 0)
+
+
+def test_an_unknown_mode_is_refused():
+    with pytest.raises(ValueError, match="auto, always or never"):
+        render(clipping_scene(n=2, size=16), make_options(), limits=BatchLimits(early_depth="sometimes"))
 
 
 def _random_rows(rng: np.random.Generator, precision: str, n: int = 200):
@@ -125,7 +142,7 @@ def test_a_wrong_bound_is_caught(monkeypatch):
         return hi, hi, ok
 
     monkeypatch.setattr(early_depth, "stored_range", tight)
-    ref, got, dropped = _both(scene, make_options("mesa", precision="float64"), BatchLimits(fragments=512))
+    ref, got, dropped = _both(scene, make_options("mesa", precision="float64"), BatchLimits(fragments=512, early_depth="always"))
     assert dropped > 0
     with pytest.raises(AssertionError):
         assert_same_frame(ref, got)

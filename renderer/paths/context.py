@@ -60,7 +60,7 @@ class DrawContext:
         self.stage_out: Counter[str] = Counter()
         self.details: dict[str, Counter[str]] = {}
         self.timings: Counter[str] = Counter()
-        self.early_depth = early_depth.Tally()  # whether dropping rows before shading pays (speed only)
+        self.early_depth = early_depth.Tally(limits.early_depth)  # whether dropping rows before shading pays
         self.primitives = WindowPrimitives()
         self.notes: list[str] = []
         self.next_id = 0

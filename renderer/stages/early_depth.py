@@ -130,21 +130,33 @@ def _stored(z: np.ndarray, dt: np.dtype, toward: float, fb: Framebuffer) -> np.n
 
 class Tally:
     """Whether the early test pays in a render (speed only: a row is dropped or kept by the bound
-    alone). The first ``PROBE`` groups are tried; after them, while fewer than ``MIN_SHARE`` of
-    the rows tried were dropped, only every ``EVERY``-th group is (the bounds cost about as much
-    as shading a few fragments per row); while the test pays, the bounds of the rest of a chunk
-    are computed at once."""
+    alone). Measured costs, in NumPy element operations: shading a fragment takes about
+    ``SHADE`` (barycentrics, depth, colour, the depth test), testing a row about ``PER_ROW``
+    (its bound) plus ``PER_PIXEL`` per pixel (the buffer read and its maximum). The test is not
+    tried while less than a quarter of the buffer has been written (few rows can fail then);
+    after the first ``PROBE`` groups it is tried while what it saved exceeds what it cost, and
+    otherwise only every ``EVERY``-th group, in case the scene changes."""
 
-    PROBE, MIN_SHARE, EVERY = 2, 0.02, 8
+    PROBE, EVERY = 2, 8
+    SHADE, PER_ROW, PER_PIXEL = 80, 60, 3
 
-    def __init__(self) -> None:
-        self.tried = self.dropped = self.groups = 0
+    def __init__(self, mode: str = "auto") -> None:
+        if mode not in ("auto", "always", "never"):
+            raise ValueError(f"early_depth must be auto, always or never, not {mode!r}")
+        self.mode = mode
+        self.rows = self.pixels = self.dropped = self.groups = 0
 
     def pays(self) -> bool:
-        """Rows were tried and enough of them dropped."""
-        return self.tried > 0 and self.dropped >= self.MIN_SHARE * self.tried
+        """Rows were tried, and the fragments they dropped saved more than the trying cost."""
+        if self.mode != "auto":
+            return self.mode == "always"
+        return self.rows > 0 and self.SHADE * self.dropped > self.PER_ROW * self.rows + self.PER_PIXEL * self.pixels
 
-    def worth_trying(self) -> bool:
+    def worth_trying(self, fb: Framebuffer) -> bool:
+        if self.mode != "auto":
+            return self.mode == "always"
+        if 4 * fb.counts["written"] < fb.spec.width * fb.spec.height:
+            return False
         self.groups += 1
         return self.groups <= self.PROBE or self.pays() or self.groups % self.EVERY == 0
 
@@ -183,12 +195,13 @@ class RowBounds:
         against the buffer as it is now."""
         fb, rows, tally = self.fb, self.rows, self.tally
         out = np.zeros(g1 - g0, bool)
-        if not tally.worth_trying():
+        if not tally.worth_trying(fb):
             return out
         self._compute(g0, g1)
         depth, func = fb.depth, fb.depth_func
         ok = self.ok[g0:g1]
-        tally.tried += int(ok.sum())
+        tally.rows += int(ok.sum())
+        tally.pixels += int(self.n[g0:g1][ok].sum())
         if not ok.any():
             return out
         lo, hi = self.lo[g0:g1], self.hi[g0:g1]
@@ -213,7 +226,7 @@ class RowBounds:
             bmin = np.minimum.reduceat(b, start)
             fails = (hi[cand] <= bmin) if func == "greater" else (hi[cand] < bmin)
         out[cand[fails]] = True
-        tally.dropped += int(fails.sum())
+        tally.dropped += int(n[fails].sum())
         return out
 
 

@@ -399,10 +399,13 @@ class Shader:
         if deg.any():  # no division by zero (exact Fractions raise): those rows are replaced below
             a2 = np.where(deg, prec.scalar(1), a2)
         # per used row, stacked (10, rows): U_i, BY_i, AX_i (i = 0..2), area2
-        parts = [s.BX[rt, i] * (cy - s.AY[rt, i]) for i in range(3)] + \
-            [s.BY[rt, i] for i in range(3)] + [s.AX[rt, i] for i in range(3)] + [a2]
-        self._row = np.stack(parts) if len(rt) else np.zeros((10, 0), prec.dtype)
-        assert all(p.dtype == self._row.dtype for p in parts), "one type for the row terms (no cast)"
+        assert s.BX.dtype == s.BY.dtype == s.AX.dtype == a2.dtype, "one type for the row terms (no cast)"
+        row = np.empty((10, len(rt)), dtype=a2.dtype)
+        row[0:3] = s.BX[rt].T * (cy - s.AY[rt].T)  # U_i = BX_i (cy - AY_i), each product as before
+        row[3:6] = s.BY[rt].T
+        row[6:9] = s.AX[rt].T
+        row[9] = a2
+        self._row = row
         self._deg = deg
         self._lam: list[np.ndarray] | None = None
         # channels whose every vertex value is 1 (alpha, mostly)
@@ -438,36 +441,28 @@ class Shader:
         iw = self.s.inv_w
         c = self.s.colors
         f = self.frags
-        chans = [ch for ch in range(4) if not self._ones[ch]]
         if f.per_row is not None and 2 * len(sel) >= len(f):
             # most fragments: the per-triangle values spread per row (np.repeat), every fragment
             # computed, then the selection (the same operations on the same operands per fragment)
             lam = self.lam()
             rt = self._row_tri
-            pick = None if every else sel
             spread = f.per_fragment
+            pick = None if every else sel
         else:
             lam = self.lam(None if every else sel)
             rt, pick = t, None
             spread = _same
-        # 1/w_i and the colours c_i[ch] of each row's (or fragment's) triangle, (3 + 3 k, m) in one spread
-        per = iw[rt].T
-        if chans:
-            per = np.concatenate([per, c[rt][:, :, chans].transpose(1, 2, 0).reshape(3 * len(chans), -1)])
-        v = spread(per)
-        q = [lam[i] * v[i] for i in range(3)]
+        # one channel at a time: its arrays stay in the cache (a (12, m) stack of them measured slower)
+        q = [lam[i] * spread(iw[rt, i]) for i in range(3)]
         denom = q[0] + q[1] + q[2]
         out = np.empty((len(q[0]), 4), dtype=q[0].dtype)
-        k = len(chans)
         with np.errstate(divide="ignore", invalid="ignore"):
-            if k < 4:  # 1 q0 + 1 q1 + 1 q2 is the denominator itself, bit for bit
-                ones = denom / denom
-                for ch in range(4):
-                    if self._ones[ch]:
-                        out[:, ch] = ones
-            if k:  # every other channel at once, (k, m), the same operations per value
-                out[:, chans] = ((q[0] * v[3:3 + k] + q[1] * v[3 + k:3 + 2 * k] + q[2] * v[3 + 2 * k:3 + 3 * k])
-                                 / denom).T
+            for ch in range(4):
+                if self._ones[ch]:  # 1 q0 + 1 q1 + 1 q2 is the denominator itself, bit for bit
+                    out[:, ch] = denom / denom
+                    continue
+                out[:, ch] = (q[0] * spread(c[rt, 0, ch]) + q[1] * spread(c[rt, 1, ch])
+                              + q[2] * spread(c[rt, 2, ch])) / denom
         return out if pick is None else out[pick]
 
 
