@@ -13,6 +13,7 @@ transforms is per vertex or per primitive, so chunks change no value.
 from __future__ import annotations
 
 import time
+from functools import partial
 from typing import Any, Iterator
 
 import numpy as np
@@ -308,7 +309,10 @@ def row_groups(ctx: DrawContext, s: batch.Setup, rows: batch.Rows, rank: np.ndar
     bounds = None
     if early_depth.applies(ctx.fb, prec) and shared is not None:
         bounds = early_depth.RowBounds(ctx.fb, s, rows, prec, ~shared, ctx.early_depth, widen)
-    for g0, g1 in batch.cut_groups(n_frag, cut, ctx.limits.fragments):
+    budget: Any = ctx.limits.fragments  # while rows are dropped, a group holds them too (Tally.budget)
+    if bounds is not None:
+        budget = partial(ctx.early_depth.budget, ctx.limits.fragments)
+    for g0, g1 in batch.cut_groups(n_frag, cut, budget):
         drop = None
         if bounds is not None:  # rows that certainly fail the depth test are counted, not shaded
             t = time.perf_counter()

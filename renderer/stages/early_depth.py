@@ -152,6 +152,15 @@ class Tally:
             return self.mode == "always"
         return self.rows > 0 and self.SHADE * self.dropped > self.PER_ROW * self.rows + self.PER_PIXEL * self.pixels
 
+    def budget(self, fragments: int) -> int:
+        """The fragments of the next group, for ``fragments`` shaded: while the test pays, a group
+        may hold the rows it is expected to drop too (at most 4 times as many: the buffer reads
+        of the test are the only arrays of the whole group)."""
+        if not self.pays() or not self.pixels:
+            return fragments
+        kept = max(0.25, 1 - self.dropped / self.pixels)
+        return int(fragments / kept)
+
     def worth_trying(self, fb: Framebuffer) -> bool:
         if self.mode != "auto":
             return self.mode == "always"

@@ -44,7 +44,7 @@ code, so the output never depends on which path ran.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -484,32 +484,32 @@ def chunks(weights: np.ndarray, budget: int) -> list[tuple[int, int]]:
     return out
 
 
-def cut_groups(weights: np.ndarray, cut: np.ndarray, budget: int) -> list[tuple[int, int]]:
+def cut_groups(weights: np.ndarray, cut: np.ndarray, budget: int | Callable[[], int]) -> Iterator[tuple[int, int]]:
     """Consecutive ranges of 0..n with weights summing to about ``budget``; a range may start
-    only at an index where ``cut`` is True (index 0 always starts one)."""
+    only at an index where ``cut`` is True (index 0 always starts one). ``budget`` may be a
+    function, asked before each range (the caller may learn as it goes)."""
     n = len(weights)
     if n == 0:
-        return []
+        return
     cum = np.concatenate([[0], np.cumsum(weights)])
     starts = np.nonzero(cut)[0]
     if len(starts) == 0 or starts[0] != 0:
         starts = np.concatenate([[0], starts])
-    out = []
+    cum_starts = cum[starts]
     i = 0
     while i < n:
         # the last allowed start whose preceding weight stays within the budget, at least one step on
-        target = cum[i] + budget
+        target = cum[i] + (budget() if callable(budget) else budget)
         if cum[n] <= target:
-            out.append((i, n))
-            break
-        k = int(np.searchsorted(cum[starts], target, side="right")) - 1
+            yield i, n
+            return
+        k = int(np.searchsorted(cum_starts, target, side="right")) - 1
         j = int(starts[k]) if k >= 0 else n
         if j <= i:
             nxt = int(np.searchsorted(starts, i, side="right"))
             j = int(starts[nxt]) if nxt < len(starts) else n
-        out.append((i, j))
+        yield i, j
         i = j
-    return out
 
 
 __all__ = ["Setup", "Rows", "Fragments", "Shader", "setup", "spans", "expand", "chunks", "cut_groups",
