@@ -197,11 +197,8 @@ def _emit(ctx: DrawContext, index: int, colors: np.ndarray, provoking: Any, flat
     # sub-triangles: (S, 3, 3) window, (S, 3) 1/w, (S, 3, 4) colours, (S,) primitive rank
     flat_rows = colors[np.asarray(provoking, np.int64)[prim_index[order]]] if flat else None
     if polys:
-        fan = [(r, p, i) for r, p in zip(rank[len(inside_idx):].tolist(), polys) for i in range(1, len(p[1]) - 1)]
-        fw = np.array([p[1][[0, i, i + 1]] for _, p, i in fan], dtype=prec.dtype).reshape(-1, 3, 3)
-        fiw = np.array([p[2][[0, i, i + 1]] for _, p, i in fan], dtype=prec.dtype).reshape(-1, 3)
-        fc = np.array([p[3][[0, i, i + 1]] for _, p, i in fan], dtype=prec.dtype).reshape(-1, 3, 4)
-        sub_rank = np.concatenate([rank[:len(inside_idx)], np.array([r for r, _, _ in fan], np.int64)])
+        fw, fiw, fc, owner = _fans(polys, prec.dtype)
+        sub_rank = np.concatenate([rank[:len(inside_idx)], rank[len(inside_idx):][owner]])
         so = np.argsort(sub_rank, kind="stable")
         XYZ, SIW, SC = np.concatenate([W, fw])[so], np.concatenate([IW, fiw])[so], np.concatenate([C, fc])[so]
         sub_rank = sub_rank[so]
@@ -331,6 +328,20 @@ def row_groups(ctx: DrawContext, s: batch.Setup, rows: batch.Rows, rank: np.ndar
             repeat = shared[frags.used]
             dedupe = frags.per_fragment(repeat) if repeat.any() else False
         yield frags, prim, dedupe
+
+
+def _fans(polys: list[Poly], dtype: np.dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The fan triangles (v0, v_i, v_i+1), i = 1 .. k-2, of each polygon, in order (GL 2.1 §2.6.1:
+    a convex polygon as a fan): (S, 3, 3) window, (S, 3) 1/w, (S, 3, 4) colours and (S,) the
+    index of each triangle's polygon in ``polys``."""
+    n = np.array([len(p[1]) for p in polys], np.int64)
+    f = np.maximum(n - 2, 0)
+    owner = np.repeat(np.arange(len(polys)), f)
+    base = (np.cumsum(n) - n)[owner]
+    i = np.arange(int(f.sum())) - np.repeat(np.cumsum(f) - f, f) + 1
+    idx = np.stack([base, base + i, base + i + 1], axis=1)
+    parts = [np.concatenate([p[j] for p in polys]).astype(dtype, copy=False)[idx] for j in (1, 2, 3)]
+    return parts[0].reshape(-1, 3, 3), parts[1].reshape(-1, 3), parts[2].reshape(-1, 3, 4), owner
 
 
 def _fit(a: np.ndarray, v: int) -> np.ndarray:

@@ -88,6 +88,14 @@ class Setup:
     AX: np.ndarray
     AY: np.ndarray
     perm: np.ndarray = None  # type: ignore[assignment]  # (T, 3) the vertex order applied (counter-clockwise)
+    _ones: list[bool] | None = None
+
+    def ones_channels(self) -> list[bool]:
+        """Per colour channel: is every vertex value 1 (alpha, mostly)? Asked once per Setup."""
+        if self._ones is None:
+            c = self.colors
+            self._ones = [bool(np.all(c[:, :, ch] == 1)) for ch in range(4)] if len(c) else [False] * 4
+        return self._ones
 
 
 def _as_bool(a: Any) -> np.ndarray:
@@ -294,7 +302,8 @@ def spans(s: Setup, opts: RenderOptions, prec: Precision, certify: Any = None,
             root = a0 + q  # where E = 0 along the row
             scale = float(1 << opts.subpixel_bits) if opts.subpixel_bits > 0 else 1.0
             est = root / scale if opts.subpixel_bits > 0 else root - 0.5
-            est = np.nan_to_num(np.clip(est, -2.0 ** 40, 2.0 ** 40), nan=0.0)
+            est = np.clip(est, -2.0 ** 40, 2.0 ** 40)
+            est[np.isnan(est)] = 0.0  # (np.nan_to_num, which measured 5x slower)
             # the filter: where no pixel centre lies within the evaluation's error bound of the
             # root, the float decisions are those of the real edge function on the same inputs,
             # which passes strictly on one side of the root, so the end is read off the estimate
@@ -409,7 +418,7 @@ class Shader:
         self._deg = deg
         self._lam: list[np.ndarray] | None = None
         # channels whose every vertex value is 1 (alpha, mostly)
-        self._ones = [bool(np.all(s.colors[:, :, ch] == 1)) for ch in range(4)] if len(s.colors) else [False] * 4
+        self._ones = s.ones_channels()
 
     def lam(self, sel: np.ndarray | None = None) -> list[np.ndarray]:
         """The barycentrics (3 arrays) of the fragments ``sel`` (default: all, cached)."""
