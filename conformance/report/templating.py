@@ -97,11 +97,10 @@ def fixed(v: Any) -> str:
 
 
 def num(v: Any, digits: int = 4) -> str:
-    if v is None:
-        return "–"
+    """A measured value to ``digits`` significant digits, as :func:`human` writes it (``1e15``, not ``1e+15``)."""
     if isinstance(v, float):
-        return "0" if v == 0 else f"{v:.{digits}g}"
-    return str(v)
+        return human(v, digits)
+    return human(v)
 
 
 def signed(v: Any) -> str:
