@@ -1,0 +1,183 @@
+"""The depth bound and what the depth rules need: the plane evaluation's roundoff, the bound's terms
+per pixel (:func:`depth_terms`, :func:`depth_bound`), glDepthFunc's tests (:data:`DEPTH_TESTS`), whether
+a fragment's test against the stored depth could have gone either way (the stored-value part of
+``depth-order``, :func:`stored_value_ambiguous`), the bound under a primitive drawn without the depth
+test, the values a 24-bit buffer holds and the clear value's tolerance.
+
+Depth verdicts (where both sides wrote depth): ``identical``, ``depth`` (the
+difference is within the bound of :mod:`conformance.error_bounds`: one unit
+of the buffer per side for quantization, DEPTH_K kappa S u for the plane
+evaluation, the plane's slope times r for the position band), or the colour
+verdict of that pixel when coverage differs, else ``mismatch``. (The pass that
+gives them: :mod:`conformance.tolerance.passes`.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..error_bounds import DEPTH_K, U32, depth_plane, triangle_conditioning
+from .context import PairContext
+from .verdicts import Observation
+
+D24_UNIT = 1.0 / (2 ** 24 - 1)
+
+
+def _plane_from_differences(side: Observation) -> bool:
+    """Does this side evaluate depth from a plane set up from vertex differences (exact for a constant
+    plane)? Mesa's llvmpipe and softpipe do (lp_setup_tri.c, sp_setup.c); nothing else is assumed to."""
+    return side.is_gl and side.driver in ("llvmpipe", "softpipe")
+
+
+def plane_roundoff(a: Observation, b: Observation) -> float:
+    """u of the depth-plane evaluation of a pair: the coarser side's, and float32 where GL is involved."""
+    return max(a.unit_roundoff, b.unit_roundoff, U32 if (a.is_gl or b.is_gl) else 0.0)
+
+
+def depth_terms(ctx: PairContext, ys: np.ndarray, xs: np.ndarray, src: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per pixel, for primitive ``src`` there: kappa (its conditioning), S (|z0| + |dz/dx| x + |dz/dy| y,
+    from the top-left of the framebuffer), and the position-band and z-error part of the depth bound
+    (the plane's slope times 2r, plus the vertex chain's z error). See :mod:`conformance.error_bounds`."""
+    h = ctx.scene.height
+    kappa, s_out, rest = np.ones(len(ys)), np.ones(len(ys)), np.zeros(len(ys))
+    for s in np.unique(src):
+        sel = src == s
+        n = int(sel.sum())
+        prims = ctx.prims.get(int(s), [])
+        exact = ctx.error.exact(int(s))
+        z_err = 0.0 if exact else (ctx.a.unit_roundoff + ctx.b.unit_roundoff) * (
+            float(ctx.float_z[s]) if 0 <= s < len(ctx.float_z) else 0.0)
+        k, slope, s_val, const = 1.0, 0.0, np.ones(n), 0.0
+        if prims:
+            v = prims[0].vertices
+            if prims[0].kind == "polygon" and len(v) >= 3:
+                k = min(triangle_conditioning(v[:3, :2]), 1e6)
+                z0, dzdx, dzdy = depth_plane(v)
+                if exact and dzdx == 0 and dzdy == 0:
+                    # a plane of constant depth from an exact chain: every vertex has the same window depth
+                    # on every side. A rasterizer that sets the plane up from vertex differences gets
+                    # coefficients 0 exactly and z = z_0 + 0 x + 0 y = z_0 (llvmpipe lp_setup_tri.c,
+                    # softpipe sp_setup.c): no evaluation error, only the depth's rounding to the buffer.
+                    # One that weighs the vertices by rounded barycentrics (the software renderer,
+                    # z = a z_a + b z_b + c z_c, renderer/stages/rasterize_triangles.py; an unknown GL)
+                    # errs by |z_0| |a + b + c - 1|, the general bound's 9 kappa |z_0| u, for itself only.
+                    const = DEPTH_K / 2 * k * abs(z0) * sum(side.unit_roundoff for side in (ctx.a, ctx.b)
+                                                            if not _plane_from_differences(side))
+                    k = 0.0
+                slope = abs(dzdx) + abs(dzdy)
+                z_top = z0 + dzdy * h  # S measured from the top-left of the framebuffer (x right, y down)
+                s_val = abs(z_top) + abs(dzdx) * (xs[sel] + 0.5) + abs(dzdy) * (ys[sel] + 0.5)
+            elif prims[0].kind == "line":
+                d = v[1] - v[0]
+                slope = abs(d[2]) / max(abs(d[0]), abs(d[1]), 1e-300)
+                s_val = np.abs(v[:, 2]).max() + slope * (xs[sel] + ys[sel] + 1.0)
+            else:
+                s_val = np.full(n, float(np.abs(v[:, 2]).max()))
+        kappa[sel], s_out[sel], rest[sel] = k, s_val, slope * ctx.band(int(s)) * 2 + z_err + const
+    return kappa, s_out, rest
+
+
+def depth_bound(ctx: PairContext, ys: np.ndarray, xs: np.ndarray, src: np.ndarray,
+                 quantization: bool = True) -> np.ndarray:
+    """Per pixel: the largest legal |depth_a - depth_b| for primitive ``src`` there
+    (:mod:`conformance.error_bounds`): the buffers' quantization (one unit of a d24 buffer, or
+    the float32 spacing of a d32f one, per side; left out with ``quantization=False``), the
+    plane evaluation DEPTH_K kappa S u, the plane's slope times 2r, and the vertex chain's z error."""
+    kappa, s_val, rest = depth_terms(ctx, ys, xs, src)
+    quant = np.zeros(len(ys))
+    if quantization:
+        for side in (ctx.a, ctx.b):
+            quant += (D24_UNIT if side.depth_format == "d24"
+                      else np.spacing(np.float32(np.maximum(s_val, 1e-30))).astype(np.float64))
+    return quant + DEPTH_K * kappa * s_val * plane_roundoff(ctx.a, ctx.b) + rest
+
+
+def stored_value_ambiguous(ctx: PairContext, drawn: Observation, kept: Observation, ys: np.ndarray,
+                            xs: np.ndarray, src: np.ndarray) -> np.ndarray:
+    """One side wrote a fragment, the other kept its stored depth there: could the depth test
+    have gone either way? Yes where some depth within the float error e of the written one
+    (quantized to the buffer, as GL quantizes before the test, 'Depth Buffer Test') gives the
+    other outcome against the stored value. A written value that is not a value of its buffer
+    (an unquantized reference in a d24 scene) is never ambiguous, and neither is a kept value that
+    is not the clear depth (the kept side wrote something there: its ID pass missed it, or its
+    renderer wrote depth it should not have)."""
+    z = drawn.depth[ys, xs]
+    stored = kept.depth[ys, xs]
+    is_clear = np.abs(stored - ctx.scene.framebuffer.clear_depth) <= clear_tolerance(drawn, kept)
+    e = depth_bound(ctx, ys, xs, src, quantization=False)
+    funcs = np.array([ctx.state_of(int(s)).depth_func for s in src], dtype=object)
+
+    def func(c: np.ndarray, stored_: np.ndarray) -> np.ndarray:  # each pixel by its fragment's draw's function
+        out = np.zeros(len(funcs), bool)
+        for name in set(funcs.tolist()):
+            sel = funcs == name
+            out[sel] = np.asarray(DEPTH_TESTS[name](c[sel], stored_[sel]), bool)
+        return out
+
+    if drawn.depth_format == "d24":
+        valid = d24_values(z)
+        # The drawn side stored k_d, one of the two fixed-point values nearest its fragment's depth
+        # (GL spec 'Conversion from floating-point to normalized fixed-point': either of the two
+        # closest, nearest preferred), so that depth lies within one unit of k_d; the kept side's own
+        # fragment lies within e of it and converts, the same way, to one of its two neighbours: to
+        # k_d -+ (1 + ceil(e K)) at most (K = 2^24 - 1).
+        big = 2 ** 24 - 1
+        k = z * big
+        reach = 1 + np.ceil(e * big)
+        lo = np.clip(np.round(k) - reach, 0, big)
+        hi = np.clip(np.round(k) + reach, 0, big)
+        ks = np.round(stored * big)
+        cands = [lo, hi, np.clip(ks, lo, hi), np.clip(ks - 1, lo, hi), np.clip(ks + 1, lo, hi)]
+        outcomes = np.array([np.asarray(func(c, ks), bool) for c in cands])
+    else:
+        valid = np.ones(len(z), bool)
+        e = e + np.spacing(np.float32(np.abs(z))).astype(np.float64)  # float32(z) rounds either way too
+        cands = [z - e, z + e, np.clip(stored, z - e, z + e)]
+        outcomes = np.array([np.asarray(func(c, stored), bool) for c in cands])
+    # a fragment drawn with the depth test off is written whatever the stored depth: never ambiguous
+    return valid & is_clear & outcomes.any(axis=0) & ~outcomes.all(axis=0) & ctx.tests_depth(src)
+
+
+# glDepthFunc's comparisons, fragment depth against stored depth (GL spec 'Depth Buffer Test'); the
+# tolerance's own table, from the spec, not the renderer's
+DEPTH_TESTS = {
+    "never": lambda z, stored: np.zeros(np.shape(z), dtype=bool),
+    "less": np.less, "equal": np.equal, "lequal": np.less_equal, "greater": np.greater,
+    "notequal": np.not_equal, "gequal": np.greater_equal,
+    "always": lambda z, stored: np.ones(np.shape(z), dtype=bool),
+}
+
+
+MAX_UNDER = 256  # tested primitives whose bounds are taken at pixels under an untested one
+
+
+def bound_under_untested(ctx: PairContext, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """The depth bound at pixels whose visible primitive was drawn with the depth test off ([draw.state]):
+    it wrote no depth ('Depth Buffer Test'), so the buffers hold the last tested fragment's, of a primitive
+    the ID pass cannot show; the largest bound of any tested primitive there is allowed. Beyond MAX_UNDER
+    tested primitives nothing is allowed, and the pair's notes say why."""
+    tested = [i for i, st in enumerate(ctx.source_states) if st.depth_test and i in ctx.prims]
+    if len(tested) > MAX_UNDER:
+        ctx.notes.append(f"depth under a primitive drawn without the depth test is judged only where at most "
+                         f"{MAX_UNDER} primitives test depth ({len(tested)} here): those pixels stay mismatch")
+        return np.zeros(len(ys))
+    bound = np.zeros(len(ys))
+    for i in tested:
+        with np.errstate(all="ignore"):
+            b = depth_bound(ctx, ys, xs, np.full(len(ys), i))
+        bound = np.maximum(bound, np.where(np.isfinite(b), b, 0.0))
+    return bound
+
+
+def d24_values(depth: np.ndarray) -> np.ndarray:
+    """Which depths are values a 24-bit fixed-point buffer can hold, k / (2^24 - 1) ('Fixed-point data
+    conversions'), to a millionth of a unit."""
+    k = np.asarray(depth, np.float64) * (2 ** 24 - 1)
+    return np.abs(k - np.round(k)) < 1e-6
+
+
+def clear_tolerance(a: Observation, b: Observation) -> float:
+    """How far two sides' stored clear depths may differ: one unit of a d24 buffer (the spec gives no
+    rounding rule for converting depth to fixed point), one float32 step at 1 for a d32f one."""
+    return max(D24_UNIT if side.depth_format == "d24" else 2.0 ** -24 for side in (a, b)) * 1.0000001

@@ -1,0 +1,264 @@
+"""The coverage verdicts: where coverage or the covering primitive differs, the rules that allow it
+(:func:`classify_geometry`), and the geometry they measure (edge distances, the pixels a legal line or
+point rasterization may produce, the clip slab's region).
+
+Verdicts (colour, i.e. coverage and colour)
+-------------------------------------------
+
+``edge``   coverage or the covering primitive differs and the pixel centre lies
+           within the position band r of an edge of a polygon that one side
+           drew there (r: :mod:`conformance.tolerance.band`, what snapping and
+           float arithmetic may move a vertex by). An edge moved by r in x and
+           y moves by at most r sqrt(2) along its normal.
+``tie``    the centre lies exactly on an edge and the two sides use different
+           ownership conventions, each spec-legal (the spec mandates none;
+           'Polygon Rasterization': exactly one of two polygons sharing the
+           edge produces it). Only at ``--tolerance spec``: at
+           ``implementation`` the GL side's convention is known (detected as
+           piglit's triangle-rasterization test does) and must be reproduced.
+``line``   the pixel is one a legal line rasterization may or may not produce:
+           at ``implementation``, in the diamond-exit set of the segment with
+           its endpoints moved within r but not in all of them, or (a side
+           being a GL backend) in llvmpipe's own rasterization of the segment
+           and not in one of those, or the other way round
+           (:mod:`conformance.llvmpipe_lines`: a legal rasterization within the
+           spec's one pixel, modelled from Mesa's lp_setup_line.c); at ``spec``,
+           within one pixel of such a fragment (GL spec, 'Basic Line Segment
+           Rasterization': within one pixel along the minor axis, counts within
+           one; dEQP's 3x3 neighbourhood).
+``point``  likewise for points, under the core square rule and, when the two
+           sides use different rules or at ``spec``, the GL 2.1 legacy rule
+           ('Point Rasterization').
+``clip``   coverage or the covering primitive differs and the pixel lies where
+           the near or far clip of a polygon one side drew there is decided by
+           rounding: the clip tests are the signs of d = w_c + z_c and w_c - z_c
+           ('Primitive Clipping'), and each side's d errs by at most E (its u
+           times :func:`conformance.error_bounds.vertex_error`'s slab scale); the
+           pixel centre is within r sqrt(2) of the polygon clipped with the near
+           and far planes moved out by E, and not deeper than r sqrt(2) inside
+           the one clipped with them moved in by E. Polygons only. This is what
+           lets a polygon that exact clipping removes appear on a float32 side
+           (glFrustum with near and far 1e-7 apart), and the near/far clip edge
+           move with the z error.
+
+The other verdicts: ``color`` and ``depth-order`` in :mod:`conformance.tolerance.passes`, ``depth`` in
+:mod:`conformance.tolerance.depth`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from renderer.frame import WindowPrimitive
+from renderer.options import RenderOptions
+from renderer.stages.rasterize_lines import diamond_pixels, widen
+from renderer.stages.rasterize_points import point_pixels
+
+from .band import uses_llvmpipe_lines
+from .context import PairContext
+from .verdicts import CODE, SQRT2
+
+LINE_TIE = 2.0 ** -12  # larger than the diamond rule's own nudge (2^-16), smaller than any sub-pixel step
+
+
+def _segment_distance(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean distance from points (px, py) to the segment a-b."""
+    d = b - a
+    len2 = float(d @ d)
+    if len2 == 0:
+        return np.hypot(px - a[0], py - a[1])
+    t = np.clip(((px - a[0]) * d[0] + (py - a[1]) * d[1]) / len2, 0.0, 1.0)
+    return np.hypot(px - (a[0] + t * d[0]), py - (a[1] + t * d[1]))
+
+
+def edge_distance(poly: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """Distance from each centre to the nearest edge of the polygon (k, 2)."""
+    k = len(poly)
+    dist = np.full(len(px), np.inf)
+    for i in range(k):
+        dist = np.minimum(dist, _segment_distance(px, py, poly[i], poly[(i + 1) % k]))
+    return dist
+
+
+def _rule_pixels(kind: str, base: np.ndarray, rule: str, width: float, size: float,
+                 shift: np.ndarray) -> set[tuple[int, int]]:
+    v = base + shift
+    if kind == "point":
+        opts = RenderOptions(point_rule=rule)
+        xs, ys = point_pixels(v[0], size, opts)
+    else:  # lines: always the diamond-exit rule, the legal reference other algorithms are judged against
+        xs, ys = diamond_pixels(v[0], v[1], RenderOptions(line_nudge="spec"))
+        d = v[1] - v[0]
+        xs, ys, _ = widen(xs, ys, bool(abs(d[0]) >= abs(d[1])), width)
+    return set(zip(xs.tolist(), ys.tolist()))
+
+
+def _snapped(xy: np.ndarray, bits: int) -> np.ndarray:
+    """Window positions on a 2^-bits grid after the half-pixel offset, halves to even (llvmpipe)."""
+    from renderer.stages.rasterize_triangles import snap
+
+    return snap(np.asarray(xy, np.float64), bits, "half-even") / float(1 << bits) + 0.5
+
+
+def _band_shifts(r: float) -> list[np.ndarray]:
+    """The position as given and moved by r in each diagonal direction (the position band)."""
+    return [np.array([0.0, 0.0])] + ([np.array([sx * r, sy * r]) for sx in (-1, 1) for sy in (-1, 1)] if r > 0
+                                     else [])
+
+
+# A segment through a diamond's corner is a tie the spec breaks by a perturbation of the
+# implementation's choosing ('Basic Line Segment Rasterization'); llvmpipe's is not a fixed nudge
+# (it depends on the direction of travel), so both outcomes of an exact tie are legal. A pixel
+# centre exactly on the boundary of a core point's square is the same kind of tie: 'Point
+# Rasterization' produces the fragments whose centres lie inside the square and names no owner for
+# its boundary, so both outcomes are legal there too. (GL 2.1's legacy rule has no ties: floor(x_w)
+# and floor(x_w + 1/2) decide every case.)
+_TIE_SHIFTS = [np.array([sx * LINE_TIE, sy * LINE_TIE]) for sx in (-1, 1) for sy in (-1, 1)]
+
+
+def _possible_certain(prim: WindowPrimitive, rules: set[str], r: float, level: str, width: float,
+                      size: float, grids: tuple[int, ...] = (), llvmpipe: bool = False
+                      ) -> tuple[set[tuple[int, int]], set[tuple[int, int]]]:
+    """(possible, certain): pixels some legal variant produces, and pixels every one does (a point or a
+    line), around the
+    primitive's position and around its positions snapped to each side's grid; with ``llvmpipe``
+    (a side is llvmpipe, :func:`~conformance.tolerance.band.uses_llvmpipe_lines`), llvmpipe's own
+    line rasterization is one of the variants."""
+    shifts, ties = _band_shifts(r), _TIE_SHIFTS
+    bases = [prim.vertices[:, :2]] + [_snapped(prim.vertices[:, :2], b) for b in grids]
+    sets = [_rule_pixels(prim.kind, base, rule, width, size, s) for base in bases for rule in rules
+            for s in shifts + (ties if prim.kind == "line" or rule == "core" else [])]
+    if prim.kind == "line" and llvmpipe:
+        # the legal rasterization the GL side uses: llvmpipe's parallelogram (conformance/llvmpipe_lines.py)
+        from ..llvmpipe_lines import line_pixels
+
+        v = prim.vertices[:, :2].astype(np.float64)
+        sets.append(line_pixels(v[0], v[1], width))
+    possible = set().union(*sets)
+    certain = set.intersection(*sets)
+    if prim.kind == "line" and level == "spec":
+        # any fragment within one pixel of a diamond-exit fragment, counts within one (GL spec);
+        # dEQP's line verifier looks for a result fragment in each reference fragment's 3x3
+        # neighbourhood, which also admits the extra end pixel of an algorithm that draws both ends
+        possible = {(x + i, y + j) for x, y in possible for i in (-1, 0, 1) for j in (-1, 0, 1)}
+        certain = set()
+    return possible, certain
+
+
+def _uncertain_pixels(prim: WindowPrimitive, rules: set[str], r: float, level: str, width: float,
+                      size: float, grids: tuple[int, ...] = (), llvmpipe: bool = False) -> set[tuple[int, int]]:
+    """Pixels some legal variant produces and some other does not (:func:`_possible_certain`)."""
+    possible, certain = _possible_certain(prim, rules, r, level, width, size, grids, llvmpipe)
+    return possible - certain
+
+
+def _inside_convex(poly: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """Is each point inside (or on) the convex polygon (k, 2), of either orientation?"""
+    if len(poly) < 3:
+        return np.zeros(len(px), bool)
+    k = len(poly)
+    signs = []
+    for i in range(k):
+        a, b = poly[i], poly[(i + 1) % k]
+        signs.append((b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0]))
+    s = np.array(signs)
+    return (s >= 0).all(axis=0) | (s <= 0).all(axis=0)
+
+
+def _clip_uncertain(ctx: PairContext, source: int, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
+    """The ``clip`` rule: is the coverage of polygon ``source`` at these centres decided by rounding of
+    the near/far clip tests (within r sqrt(2) of the outer slab polygon, not deeper inside the inner)?"""
+    slab = ctx.slab(source)
+    if slab is None:
+        return np.zeros(len(cx), bool)
+    outer, inner = slab
+    reach = ctx.band(source) * SQRT2
+    near_outer = _inside_convex(outer, cx, cy) | (edge_distance(outer, cx, cy) <= reach if len(outer) else False)
+    deep_inner = _inside_convex(inner, cx, cy) & (edge_distance(inner, cx, cy) > reach if len(inner) else False)
+    return near_outer & ~deep_inner
+
+
+def _line_breaks_the_spec(ctx: PairContext, prim: WindowPrimitive, r: float) -> bool:
+    """Does either side's rasterization of segment ``prim`` break the spec's conditions on line
+    algorithms (:func:`conformance.line_rules.segment_violations`)? Each violation becomes a note."""
+    from ..line_rules import segment_violations
+
+    h, w = ctx.scene.height, ctx.scene.width
+    refs = [_rule_pixels("line", prim.vertices[:, :2], "diamond", 1.0, 1.0, sh)
+            for sh in _band_shifts(r) + _TIE_SHIFTS]
+    broken = False
+    for side in (ctx.a, ctx.b):
+        covered, by_source = ctx.pixels_of(side)
+        mine = by_source.get(prim.source, set())
+        found = segment_violations(mine, covered - mine, refs, prim.vertices, ctx.state_of(prim.source).line_width,
+                                   r, (w, h))
+        for v in found:
+            ctx.notes.append(f"{side.name}: primitive {prim.source} (a line segment): {v}")
+        broken = broken or bool(found)
+    return broken
+
+
+def classify_geometry(ctx: PairContext, ys: np.ndarray, xs: np.ndarray, sa: np.ndarray, sb: np.ndarray,
+                       out: np.ndarray) -> None:
+    """Verdicts edge / tie / line / point for the pixels (ys, xs) whose coverage differs.
+
+    ``out`` holds CODE['mismatch'] on entry; a pixel keeps the first verdict a rule allows.
+    """
+    h = ctx.scene.height
+    cx = xs + 0.5
+    cy = (h - 1 - ys) + 0.5  # GL window coordinates, y up
+    ties_differ = (ctx.a.tie_rule != ctx.b.tie_rule)
+    # A centre exactly on an edge may go either way between two conventions the spec both allows
+    # ('Polygon Rasterization' mandates none). At ``implementation`` a software side must reproduce
+    # the GL side's detected convention; two GL sides each follow their own (both detected by the
+    # fill-convention probe), so between them a tie is legal at either level.
+    ties_legal = ties_differ and (ctx.level == "spec" or (ctx.a.is_gl and ctx.b.is_gl and ctx.a.tie_rule is not None
+                                                          and ctx.b.tie_rule is not None))
+    llvmpipe = uses_llvmpipe_lines(ctx.a) or uses_llvmpipe_lines(ctx.b)
+    # Lines at ``implementation`` are judged by a model of the GL side's rasterizer where there is one
+    # (llvmpipe's); against any other GL driver by the spec's own rules ("else the spec")
+    line_level = ctx.level if llvmpipe or not (ctx.a.is_gl or ctx.b.is_gl) else "spec"
+    for source in np.unique(np.concatenate([sa, sb])):
+        if source < 0 or source not in ctx.prims:
+            continue
+        sel = np.nonzero((sa == source) | (sb == source))[0]
+        r = ctx.band(int(source))
+        st = ctx.state_of(int(source))  # the point size and line width its draw was drawn with
+        for prim in ctx.prims[int(source)]:
+            todo = sel[out[sel] == CODE["mismatch"]]
+            if not len(todo):
+                break
+            if prim.kind == "polygon":
+                dist = edge_distance(prim.vertices[:, :2], cx[todo], cy[todo])
+                tie = (dist == 0) & ties_legal
+                out[todo[tie]] = CODE["tie"]
+                near = ~tie & (dist <= r * SQRT2) & (r > 0)  # r = 0: both sides exact, nothing may move
+                out[todo[near]] = CODE["edge"]
+            elif prim.kind == "point":
+                # each side by its own rule ('Point Rasterization': the core profile's square, GL 2.1's
+                # legacy rule for a compatibility context's non-sprite points): a pixel one side draws
+                # must be one its rule may produce, a pixel it leaves must be one its rule may leave
+                gl_y = h - 1 - ys[todo]
+                px = list(zip(xs[todo].tolist(), gl_y.tolist()))
+                ok = np.ones(len(todo), bool)
+                for side, ids in ((ctx.a, sa), (ctx.b, sb)):
+                    possible, certain = _possible_certain(prim, {side.point_rule}, r, ctx.level, st.line_width,
+                                                          st.point_size)
+                    drew = ids[todo] == source
+                    ok &= np.array([(p in possible) if d else (p not in certain) for p, d in zip(px, drew)], bool)
+                out[todo[ok]] = CODE["point"]
+            elif prim.kind == "line":
+                rules = {"diamond"}
+                grids = tuple(sorted({o.subpixel_bits for o in (ctx.a, ctx.b) if o.subpixel_bits}))
+                if line_level == "spec" and _line_breaks_the_spec(ctx, prim, r):
+                    continue  # a side's segment breaks the spec's conditions: its pixels stay mismatch
+                unsure = _uncertain_pixels(prim, rules, r, line_level, st.line_width, st.point_size, grids,
+                                           llvmpipe)
+                gl_y = h - 1 - ys[todo]
+                hit = np.array([(int(x), int(y)) in unsure for x, y in zip(xs[todo], gl_y)], dtype=bool)
+                out[todo[hit]] = CODE[prim.kind]
+    # clip: from the scene's own vertices, so it also covers a polygon the software clipped away entirely
+    for source in np.unique(np.concatenate([sa, sb])):
+        todo = np.nonzero(((sa == source) | (sb == source)) & (out == CODE["mismatch"]))[0]
+        if source >= 0 and len(todo):
+            out[todo[_clip_uncertain(ctx, int(source), cx[todo], cy[todo])]] = CODE["clip"]

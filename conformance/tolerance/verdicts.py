@@ -1,0 +1,121 @@
+"""The tolerance model's vocabulary: the verdicts (VERDICTS, their codes CODE, each one's source in
+RULES), the levels, and the two values a comparison goes between: :class:`Observation` (one side's frame
+of a scene, and what is known of how it was made) and :class:`Comparison` (the verdicts of one pair).
+The rules themselves are documented where they are decided (:mod:`conformance.tolerance`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from renderer.frame import Frame
+from renderer.options import RenderOptions
+
+from ..error_bounds import U32, unit_roundoff
+
+VERDICTS = ("identical", "edge", "tie", "line", "point", "clip", "color", "depth", "depth-order", "mismatch")
+CODE = {v: i for i, v in enumerate(VERDICTS)}
+LEVELS = ("implementation", "spec")
+SPEC_MIN_SUBPIXEL_BITS = 4  # GL spec, 'Polygon Rasterization' / implementation-dependent state table
+SQRT2 = 2.0 ** 0.5
+
+RULES = {
+    "identical": "same coverage, colour and depth",
+    "edge": "pixel centre within the sub-pixel snapping + float band of an edge (GL spec 'Polygon Rasterization'; dEQP rounds vertices both ways)",
+    "clip": "pixel where the near/far clip of a polygon drawn there is decided by the float error of w +- z (GL spec 'Primitive Clipping'; conformance/error_bounds.py)",
+    "tie": "pixel centre exactly on an edge, sides use different spec-legal ownership conventions (GL spec 'Polygon Rasterization')",
+    "line": "a fragment a legal line rasterization may or may not produce (GL spec 'Basic Line Segment Rasterization')",
+    "point": "a fragment a legal point rule may or may not produce (GL spec 'Point Rasterization'; GL 2.1 §3.3 legacy points)",
+    "color": "same primitive, colour within 1 unit of 8 bits (GL spec 'Conversion from floating-point to normalized fixed-point'), plus the colour gradient over the position band",
+    "depth": "depth within the derived bound (conformance/error_bounds.py)",
+    "depth-order": "different surfaces won (or one fragment failed against the stored depth), their depths within the derived bound of each other",
+    "mismatch": "no rule allows the difference",
+}
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One backend's frame of a scene, and what is known of how it was made.
+
+    ``ids`` (H, W) int32 is the assembled primitive (counted across draws) that
+    wrote each pixel, -1 for none. ``subpixel_bits`` None means no snapping;
+    ``snap_rounding`` "half-even" | "half-away"; ``tie_rule`` as in
+    :class:`renderer.options.RenderOptions` (None: unknown); ``unit_roundoff``
+    u of its arithmetic; ``point_rule`` core | legacy; ``depth_format`` d24 | d32f (as stored).
+    ``driver`` names the rasterizer (``software``, or a GL backend's ``llvmpipe``, ``softpipe`` or
+    GL_RENDERER string): a driver model (llvmpipe's line rasterization) applies only to its own driver.
+    ``grid_exact``: the side snaps exactly to ``subpixel_bits`` with ``snap_rounding`` (a software side
+    always; a GL side when the start-up probe measured its reported grid, :func:`conformance.probes.snapping`),
+    so another side on the same grid must reproduce it. ``ids_reliable`` False: the ID pass disagreed
+    with the colour pass on this frame (:func:`conformance.probes.id_pass_problems`), and coverage is
+    judged from the colours instead. (Lines need no rule: every side is judged against the
+    diamond-exit rule and the spec's conditions on other algorithms.)
+    """
+
+    name: str
+    color: np.ndarray
+    depth: np.ndarray
+    ids: np.ndarray
+    subpixel_bits: int | None
+    snap_rounding: str = "half-even"
+    tie_rule: str | None = "left-bottom"
+    unit_roundoff: float = U32
+    point_rule: str = "core"
+    depth_format: str = "d24"
+    is_gl: bool = False
+    driver: str = "software"
+    grid_exact: bool = True
+    ids_reliable: bool = True
+
+    @staticmethod
+    def from_software(frame: Frame, options: RenderOptions, depth_format: str) -> "Observation":
+        return Observation(
+            name="software", color=frame.color, depth=frame.depth, ids=frame.source_ids(),
+            subpixel_bits=options.subpixel_bits or None, snap_rounding=options.snap_rounding,
+            tie_rule=options.tie_rule, unit_roundoff=unit_roundoff(options.precision),
+            point_rule=options.point_rule, depth_format=depth_format)
+
+
+@dataclass
+class Comparison:
+    """The verdicts of one pair: per-pixel codes (indices into VERDICTS), counts, extremes."""
+
+    pair: str
+    color_verdicts: np.ndarray
+    depth_verdicts: np.ndarray
+    max_color_diff: int
+    max_depth_diff: float
+    worst: list[dict[str, Any]] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # rule findings that explain mismatches (line conditions)
+    missing: np.ndarray | None = None  # (H, W) bool: covered on exactly one side (the report's magenta)
+    # (H, W) float64: the largest legal |difference| where a numeric bound decided the pixel, NaN
+    # elsewhere: depth in the buffer's [0, 1] values (the depth and depth-order rules, the clear
+    # value's conversion), colour in 8-bit units (the color rule). Saved for the report's inspector.
+    depth_bound: np.ndarray | None = None
+    color_bound: np.ndarray | None = None
+
+    def counts(self, which: str = "color") -> dict[str, int]:
+        codes = self.color_verdicts if which == "color" else self.depth_verdicts
+        n = np.bincount(codes.ravel(), minlength=len(VERDICTS))
+        return {v: int(n[i]) for i, v in enumerate(VERDICTS) if n[i]}
+
+    @property
+    def verdict(self) -> str:
+        """``mismatch`` if any pixel is, else ``identical`` if all are, else ``conforms``."""
+        if (self.color_verdicts == CODE["mismatch"]).any() or (self.depth_verdicts == CODE["mismatch"]).any():
+            return "mismatch"
+        if (self.color_verdicts == 0).all() and (self.depth_verdicts == 0).all():
+            return "identical"
+        return "conforms"
+
+    def to_dict(self) -> dict[str, Any]:
+        # units of a 24-bit buffer, to a millionth: a d24 difference k / (2^24 - 1) reads as the integer k,
+        # not 1.999999999999993
+        units = round(self.max_depth_diff * (2 ** 24 - 1), 6)
+        bad = (self.color_verdicts == CODE["mismatch"]) | (self.depth_verdicts == CODE["mismatch"])
+        return {"pair": self.pair, "verdict": self.verdict, "color": self.counts("color"),
+                "depth": self.counts("depth"), "mismatch_pixels": int(bad.sum()), "max_color_diff": self.max_color_diff,
+                "max_depth_diff": self.max_depth_diff, "max_depth_diff_units": units,
+                "worst": self.worst, **({"notes": self.notes} if self.notes else {})}
