@@ -28,7 +28,7 @@ the 600-line benchmark scene: 4 pixels). Measured against llvmpipe
 (`tests/test_llvmpipe_lines.py`): every pixel of 500 random lines with
 endpoints at random float positions agrees, on both GL backends. Lines whose
 endpoints lie exactly on pixel edges or centres (ties) are not all modelled:
-there the tolerance keeps its own tie rule (LINE_TIE in tolerance.py).
+there the tolerance keeps its own tie rule (LINE_TIE in tolerance/geometry.py).
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ CONFORM = [sys.executable, "-m", "conformance.cli"]
 
 # Disagreements the tolerance model does not explain yet, each recognised by
 # conformance/sweeps/diagnose.py (a class per missing bound), with the sweeps where they occur.
-# None is left: the ones found are resolved in conformance/tolerance.py ("clear-depth": a fragment
+# None is left: the ones found are resolved in conformance/tolerance/ ("clear-depth": a fragment
 # failing against the stored depth it lies within the float bound of is depth-order;
 # "color-gradient": colour along a gradient over the position band is color; "line-tie": exact
 # diamond ties are line; "clipped-away" and "clip-plane": the near/far clip decided by the float
@@ -238,7 +238,8 @@ def test_a_float_error_that_flips_a_snap_rounding_is_an_edge(runner):
     """Found by a 10 000-point far-near sweep (R = 16730, seed 0): the software (float64) and llvmpipe
     snap to the same 1/256 grid, but a vertex's float32 error straddles a rounding boundary, so the
     snapped vertices differ by a whole step and two pixels 0.0002 px from an edge change hands. The
-    band adds that step only where a vertex's float band straddles a boundary (tolerance.py)."""
+    band adds that step only where a vertex's float band straddles a boundary (PairContext.band,
+    conformance/tolerance/context.py)."""
     rec = run_point(SWEEPS["far-near"], 16730.0, runner, precisions=("float64",))
     pairs = rec["modes"]["float64"]["pairs"]
     for gl in ("moderngl", "osmesa"):
