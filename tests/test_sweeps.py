@@ -181,6 +181,8 @@ def test_cli_sweep_writes_jsonl_chart_html_and_json(tmp_path):
     doc = json.loads((tmp_path / "s.json").read_text())
     assert len(doc["sweeps"]["sliver"]["points"]) == 2
     assert len((tmp_path / "sweep-sliver.jsonl").read_text().splitlines()) == 3  # meta + 2 points
+    summary = [line for line in out.stdout.splitlines() if line.startswith("sliver ")]
+    assert summary and "2 ok" in summary[0] and "{" not in summary[0], out.stdout  # words, not a dict
     bad = subprocess.run(CONFORM + ["sweep", "no-such-sweep"], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert bad.returncode == 2 and "choose from" in bad.stderr
 

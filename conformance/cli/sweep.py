@@ -9,7 +9,6 @@ error or non-finite value (and no mismatch: the one precedence of
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import Any, Optional
@@ -19,6 +18,7 @@ import typer
 from renderer.options import CHOICES
 
 from ..config import BackendsError, RunConfig, check_level, parse_backends
+from ..report.templating import counts, human
 from ..sweeps.charts import write_html
 from ..sweeps.generators import SWEEPS, write_scenes
 from ..sweeps.pages import write_point_pages
@@ -68,9 +68,10 @@ def _list_sweeps() -> None:
 def _summary_lines(summaries: dict[str, SweepSummary]) -> None:
     for n, s in summaries.items():
         d = s.result()
-        br = {m: {w: b[w]["first"] for w in ("coverage", "depth")} for m, b in d["breakdown"].items()}
+        first = "; ".join(f"{m} " + ", ".join(f"{w} {human(b[w]['first'])}" for w in ("coverage", "depth"))
+                          for m, b in d["breakdown"].items())
         k = d["gl_calibration"]["max_k"] if d["gl_calibration"] else None
-        typer.echo(f"{n:<20} {json.dumps(d['statuses'])}  first differs from exact: {json.dumps(br)}"
+        typer.echo(f"{n:<20} {counts(d['statuses'])}  first differs from exact: {first or 'never'}"
                    + (f"  max depth k {k:.3f}" if k is not None else ""))
 
 
