@@ -168,7 +168,7 @@ def vertex_error(scene: Scene) -> VertexError:
     proj = projection_matrix(scene.projection, f64)
     view = transform_matrix(scene.view, f64)
     vp = scene.viewport
-    n, f = (min(max(float(v), 0.0), 1.0) for v in vp.depth_range)
+    n, f = vp.clamped_depth_range()
     half = np.array([vp.width / 2, vp.height / 2, (f - n) / 2])
     offset = np.abs(np.array([vp.x + vp.width / 2, vp.y + vp.height / 2, (n + f) / 2]))
     g14 = K_CLIP_COORDS / (1 - K_CLIP_COORDS * U32)  # gamma_14 / u
@@ -303,7 +303,7 @@ def chain_is_exact(scene: Scene, draw: int, vertex: int) -> bool:
     if w <= 0:
         return True  # never reaches the window (clipped away)
     vp = scene.viewport
-    n, f = (min(max(Fraction(float(v)), Fraction(0)), Fraction(1)) for v in vp.depth_range)
+    n, f = (Fraction(v) for v in vp.clamped_depth_range())
     half = [Fraction(vp.width, 2), Fraction(vp.height, 2), (f - n) / 2]
     offset = [vp.x + Fraction(vp.width, 2), vp.y + Fraction(vp.height, 2), (n + f) / 2]
     for i in range(3):

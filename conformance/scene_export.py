@@ -188,7 +188,7 @@ def export_scene(scene: Scene, starts_at: str = "model", convention: str = "gl")
         framebuffer=Framebuffer(width=fb.width, height=fb.height, clear_color=list(fb.clear_color),
                                 clear_depth=fb.clear_depth, depth_format=fb.depth_format),
         viewport=Viewport(x=vp.x, y=vp.y, width=vp.width, height=vp.height,
-                          depth_range=[min(max(float(v), 0.0), 1.0) for v in vp.depth_range]),
+                          depth_range=list(vp.clamped_depth_range())),
         state=_state(scene.state), draws=draws, window_primitives=window_prims)
 
 

@@ -55,6 +55,12 @@ class ViewportRect:
     height: int
     depth_range: tuple[float, float] = (0.0, 1.0)
 
+    def clamped_depth_range(self) -> tuple[float, float]:
+        """(near, far) as the depth range transform uses them: glDepthRange clamps each to [0, 1]
+        (GL spec, 'Controlling the Viewport')."""
+        n, f = (min(max(float(v), 0.0), 1.0) for v in self.depth_range)
+        return n, f
+
 
 @dataclass(frozen=True)
 class Projection:

@@ -110,7 +110,7 @@ class AdaptiveTriangles:
         if n is None:
             return None
         vp, e = self.scene.viewport, EXACT.scalar
-        near, far = (min(max(float(v), 0.0), 1.0) for v in vp.depth_range)  # as ndc_to_window
+        near, far = vp.clamped_depth_range()
         sx, sy = e(vp.width) / e(2), e(vp.height) / e(2)
         xd = (e(x) + e(0.5) - (e(vp.x) + sx)) / sx
         yd = (e(y) + e(0.5) - (e(vp.y) + sy)) / sy
@@ -298,7 +298,7 @@ class AdaptiveTriangles:
     def _window_balls(self, clip: np.ndarray, rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(N, 4) clip balls -> window (N, 3) and 1/w (N,), values and radii."""
         vp = self.scene.viewport
-        n_, f_ = (min(max(float(v), 0.0), 1.0) for v in vp.depth_range)
+        n_, f_ = vp.clamped_depth_range()
         with np.errstate(all="ignore"):
             iw, riw = b_div(np.ones(len(clip)), np.zeros(len(clip)), clip[:, 3], rad[:, 3])
             out_v = np.empty((len(clip), 3))

@@ -47,7 +47,7 @@ def clip_to_window(clip: np.ndarray, vp: ViewportRect, prec: Precision, conventi
 def ndc_to_window(ndc: np.ndarray, vp: ViewportRect, prec: Precision, convention: str = "gl") -> np.ndarray:
     """(N, 3) normalized device coordinates -> (N, 3) window coordinates."""
     s = prec.scalar
-    n, f = (min(max(float(v), 0.0), 1.0) for v in vp.depth_range)  # glDepthRange clamps to [0, 1]
+    n, f = vp.clamped_depth_range()
     z_w = (s(f) - s(n)) / s(2) * ndc[:, 2] + (s(n) + s(f)) / s(2)
     if convention == "gl":
         x_w = s(vp.width) / s(2) * ndc[:, 0] + (s(vp.x) + s(vp.width) / s(2))
