@@ -305,7 +305,7 @@ def row_groups(ctx: DrawContext, s: batch.Setup, rows: batch.Rows, rank: np.ndar
         shared = early_depth.overlapping_rows(row_prim, rows, ~row_single)
     bounds = None
     if early_depth.applies(ctx.fb, prec) and shared is not None:
-        bounds = early_depth.RowBounds(ctx.fb, s, rows, prec, ~shared, ctx.early_depth, widen)
+        bounds = early_depth.RowBounds(ctx.fb, s, rows, n_frag, prec, ~shared, ctx.early_depth, widen)
     budget: Any = ctx.limits.fragments  # while rows are dropped, a group holds them too (Tally.budget)
     if bounds is not None:
         budget = partial(ctx.early_depth.budget, ctx.limits.fragments)

@@ -175,10 +175,11 @@ class RowBounds:
     (:meth:`failing`) against the buffer as it is then; computed for one group while probing,
     for the rest of the chunk at once while the test pays (:class:`Tally`)."""
 
-    def __init__(self, fb: Framebuffer, s: Setup, rows: Rows, prec: Precision, may_drop: np.ndarray,
+    def __init__(self, fb: Framebuffer, s: Setup, rows: Rows, n: np.ndarray, prec: Precision, may_drop: np.ndarray,
                  tally: Tally, widen: np.ndarray | None = None) -> None:
+        """``n`` (R,): the fragments of each row (0 where empty), as the caller has them."""
         self.fb, self.s, self.rows, self.prec, self.tally, self.widen = fb, s, rows, prec, tally, widen
-        self.n = np.maximum(rows.xr - rows.xl + 1, 0)
+        self.n = n
         self.ok = (self.n > 0) & may_drop
         self.lo: np.ndarray | None = None
         self.hi: np.ndarray | None = None

@@ -43,7 +43,7 @@ code, so the output never depends on which path ran.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable, Iterator
 
 import numpy as np
@@ -88,7 +88,7 @@ class Setup:
     AX: np.ndarray
     AY: np.ndarray
     perm: np.ndarray = None  # type: ignore[assignment]  # (T, 3) the vertex order applied (counter-clockwise)
-    _ones: list[bool] | None = None
+    _ones: list[bool] | None = field(default=None, init=False, repr=False, compare=False)  # ones_channels()
 
     def ones_channels(self) -> list[bool]:
         """Per colour channel: is every vertex value 1 (alpha, mostly)? Asked once per Setup."""
