@@ -21,7 +21,7 @@ from renderer.paths import batched
 from renderer.paths.context import DrawContext
 from renderer.framebuffer import Framebuffer
 from renderer.scene import DEPTH_FUNCS, FramebufferSpec, ViewportRect
-from tests.frames import assert_same_frame
+from tests.frames import assert_same_frame, written_one_by_one
 from tests.paths import SCENES
 
 FILES = sorted(SCENES.glob("*.toml"))
@@ -104,13 +104,8 @@ def test_write_batch_equals_write_per_primitive(func: str, fmt: str, seed: int):
     spec = FramebufferSpec(w, h, clear_depth=float(rng.choice([0.0, 0.5, 1.0])), depth_format=fmt)
     vp = ViewportRect(0, 0, w, h)
     stream = _stream(rng, 30, w, h, fmt)
-    a = Framebuffer(spec, vp, "gl", True, func)
-    for pid, (x, y, z, c) in enumerate(stream):
-        if len(x):
-            a.write(x, y, z, c, pid)
+    a, xs, ys, zs, cs, prim = written_one_by_one(spec, vp, True, func, stream)
     b = Framebuffer(spec, vp, "gl", True, func)
-    xs, ys, zs, cs = (np.concatenate([s[i] for s in stream]) for i in range(4))
-    prim = np.concatenate([np.full(len(s[0]), pid) for pid, s in enumerate(stream)])
     b.write_batch(xs, ys, prim, lambda sel: zs if sel is None else zs[sel], lambda sel: cs[sel], dedupe=True)
     for img_a, img_b in zip(a.images(), b.images()):
         np.testing.assert_array_equal(img_a, img_b)

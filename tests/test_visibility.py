@@ -11,6 +11,7 @@ import pytest
 import renderer.framebuffer as framebuffer
 from renderer.framebuffer import Framebuffer
 from renderer.scene import DEPTH_FUNCS, FramebufferSpec, ViewportRect
+from tests.frames import written_one_by_one
 
 
 def _stream(rng, n_prims: int, w: int, h: int):
@@ -38,13 +39,8 @@ def test_resolved_batch_equals_write_per_primitive(monkeypatch, func: str, fmt: 
     spec = FramebufferSpec(w, h, clear_depth=float(rng.choice([0.0, 0.5, 1.0])), depth_format=fmt)
     vp = ViewportRect(0, 0, w, h)
     stream = _stream(rng, 25, w, h)
-    a = Framebuffer(spec, vp, "gl", depth_test, func)
-    for pid, (x, y, z, c) in enumerate(stream):
-        if len(x):
-            a.write(x, y, z, c, pid)
+    a, xs, ys, zs, cs, prim = written_one_by_one(spec, vp, depth_test, func, stream)
     b = Framebuffer(spec, vp, "gl", depth_test, func)
-    xs, ys, zs, cs = (np.concatenate([s[i] for s in stream]) for i in range(4))
-    prim = np.concatenate([np.full(len(s[0]), pid) for pid, s in enumerate(stream)])
     asked: list[np.ndarray] = []
 
     def color_of(sel):
