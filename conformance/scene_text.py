@@ -22,6 +22,24 @@ far = 1.0
 """
 
 
+def unit_square(width: int = 16, height: int = 16) -> str:
+    """``[framebuffer]`` and ``[projection]`` of glOrtho(-1, 1, -1, 1, -1, 1) on a width x height
+    framebuffer: model coordinates in [-1, 1] cover the window (the tests' plain scenes)."""
+    return f"""
+[framebuffer]
+width = {width}
+height = {height}
+[projection]
+kind = "ortho"
+left = -1.0
+right = 1.0
+bottom = -1.0
+top = 1.0
+near = -1.0
+far = 1.0
+"""
+
+
 def frustum_slab(gap: float, width: int = 16, height: int = 16) -> str:
     """``[framebuffer]`` and ``[projection]`` of glFrustum(-0.5, 0.5, -0.5, 0.5, 1, 1 + gap): near and far
     ``gap`` apart (the projection-nf-gap sweep's frustum; the ``clip`` rule's test scenes)."""

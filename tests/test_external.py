@@ -30,9 +30,9 @@ from conformance.backends.external import read_pfm, write_pfm
 from conformance.implementation import ImplementationError, implementation_from_dict, load_implementation
 from conformance.scene_export import SCHEMA_PATH, json_schema, scene_json
 from conformance.scene_loader import load_scene
+from conformance.scene_text import unit_square
+from tests.paths import ROOT, SCENES
 
-ROOT = Path(__file__).resolve().parent.parent
-SCENES = ROOT / "scenes"
 EXAMPLES = ROOT / "examples" / "implementations"
 TRIANGLE_SCENES = ("rgb-triangle", "triangle-grid-shared-edges", "depth-less-ortho-interpenetrating",
                    "viewport-offset-depth-range")
@@ -275,19 +275,7 @@ def test_an_entry_point_backend_is_found_and_run_in_process(tmp_path: Path) -> N
     dist.mkdir()
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: blank-plugin\nVersion: 1.0\n")
     (dist / "entry_points.txt").write_text("[gl_conformance.backends]\nblank = blank_plugin:render\n")
-    empty = textwrap.dedent("""
-        name = "{name}"
-        [framebuffer]
-        width = 16
-        height = 16
-        [projection]
-        kind = "ortho"
-        left = -1.0
-        right = 1.0
-        bottom = -1.0
-        top = 1.0
-        near = -1.0
-        far = 1.0
+    empty = 'name = "{name}"' + unit_square(16, 16) + textwrap.dedent("""
         [[draw]]
         primitive = "triangles"
         positions = [[5.0, 5.0, 0.0], [6.0, 5.0, 0.0], [5.0, 6.0, 0.0]]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from conformance.scene_text import pixel_grid
+from conformance.scene_text import pixel_grid, unit_square
 from tests.paths import ROOT
 
 SCENE = ROOT / "scenes" / "rgb-triangle.toml"
@@ -268,9 +268,8 @@ def test_a_byte_order_mark_is_skipped(tmp_path):
 def test_days_of_float64_work_are_refused_up_front_with_the_estimate(tmp_path):
     f = tmp_path / "slow.toml"
     tris = "".join("[-1, -1, 0], [3, -1, 0], [-1, 3, 0]," for _ in range(3000))
-    f.write_text(f'name = "slow"\n[framebuffer]\nwidth = 4096\nheight = 4096\n[projection]\nkind = "ortho"\n'
-                 f'left = -1.0\nright = 1.0\nbottom = -1.0\ntop = 1.0\nnear = -1.0\nfar = 1.0\n'
-                 f'[[draw]]\nprimitive = "triangles"\npositions = [{tris}]\n')
+    f.write_text('name = "slow"\n' + unit_square(4096, 4096)
+                 + f'[[draw]]\nprimitive = "triangles"\npositions = [{tris}]\n')
     for args in (("render", str(f), "--out", str(tmp_path / "o")),
                  ("run", str(f), "--backends", "software", "--report", str(tmp_path / "rep"))):
         t0 = time.perf_counter()
@@ -281,9 +280,8 @@ def test_days_of_float64_work_are_refused_up_front_with_the_estimate(tmp_path):
 def test_timeout_holds_for_the_software_renderer_too(tmp_path):
     f = tmp_path / "slowish.toml"
     tris = "".join(f"[-1, -1, {k / 400}], [3, -1, 0], [-1, 3, 0]," for k in range(400))
-    f.write_text(f'name = "slowish"\n[framebuffer]\nwidth = 1024\nheight = 1024\n[projection]\nkind = "ortho"\n'
-                 f'left = -1.0\nright = 1.0\nbottom = -1.0\ntop = 1.0\nnear = -1.0\nfar = 1.0\n'
-                 f'[state]\ndepth_test = true\n[[draw]]\nprimitive = "triangles"\npositions = [{tris}]\n')
+    f.write_text('name = "slowish"\n' + unit_square(1024, 1024)
+                 + f'[state]\ndepth_test = true\n[[draw]]\nprimitive = "triangles"\npositions = [{tris}]\n')
     out = conform("run", str(f), "--backends", "software", "--precision", "exact", "--insist", "--timeout", "2",
                   "--report", str(tmp_path / "rep"))
     assert out.returncode == 4, out.stdout + out.stderr

@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 
 from conformance import SceneError, load_scene
 from conformance.limits import ResourceLimit, check_limits, estimate
+from conformance.scene_text import unit_square
 from renderer import make_options, render
 from renderer.numeric_range import NumericRangeError, check_numeric_range
 from tests.paths import ROOT
@@ -152,19 +153,7 @@ def test_fuzz_exact_arithmetic(tmp_path, scene):
 
 # --- resource limits -----------------------------------------------------------------------------
 
-BIG = """name = "big"
-[framebuffer]
-width = 8192
-height = 8192
-[projection]
-kind = "ortho"
-left = -1.0
-right = 1.0
-bottom = -1.0
-top = 1.0
-near = -1.0
-far = 1.0
-[state]
+BIG = 'name = "big"' + unit_square(8192, 8192) + """[state]
 depth_test = true
 [[draw]]
 primitive = "triangles"

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conformance import parse_scene
+from conformance.scene_text import unit_square
 from renderer import make_options, render
 from renderer.numbers import get_precision
 from renderer.scene import ViewportRect
@@ -86,8 +87,7 @@ def test_np_round_would_send_x_minus_one_to_pixel_minus_one():
 
 def test_cs45500_convention_clips_the_pixel_at_x_plus_one_and_gl_draws_points_inside():
     body = '[[draw]]\nprimitive = "points"\npositions = [[-1, 0, 0], [1, 0, 0]]\n'
-    src = (f'name = "t"\n[framebuffer]\nwidth = 8\nheight = 8\n[projection]\nkind = "ortho"\nleft = -1.0\n'
-           f'right = 1.0\nbottom = -1.0\ntop = 1.0\nnear = -1.0\nfar = 1.0\n' + body)
+    src = 'name = "t"\n' + unit_square(8, 8) + body
     sc = parse_scene(src)
     seed000 = render(sc, make_options(convention="cs45500"))
     seed001 = render(sc, make_options(convention="cs45500-2.001"))

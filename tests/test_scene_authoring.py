@@ -8,30 +8,17 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from conformance import SceneError
 from conformance.scene_loader import parse_scene
+from conformance.scene_text import unit_square
+from tests.paths import ROOT
 from renderer import RenderOptions, render
 
-ROOT = Path(__file__).resolve().parent.parent
-HEAD = """
-name = "t"
-[framebuffer]
-width = 32
-height = 32
-[projection]
-kind = "ortho"
-left = -1.0
-right = 1.0
-bottom = -1.0
-top = 1.0
-near = -1.0
-far = 1.0
-"""
+HEAD = '\nname = "t"' + unit_square(32, 32)
 QUAD = "[[-0.8, -0.8, 0.0], [0.8, -0.8, 0.0], [0.8, 0.8, 0.0], [-0.8, 0.7, 0.0]]"
 COLOURS = "[[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0]]"
 
