@@ -3,41 +3,34 @@
 from __future__ import annotations
 
 
-def pixel_grid(width: int = 16, height: int = 16) -> str:
-    """``[framebuffer]`` and ``[projection]`` of a scene whose model coordinates are window
-    coordinates: glOrtho(0, width, 0, height, -1, 1) on a width x height framebuffer, so a vertex
-    (x, y) lands exactly on window position (x, y) and every float32 operation is exact."""
+def ortho_header(width: int, height: int, left: float, right: float, bottom: float, top: float) -> str:
+    """``[framebuffer]`` (width x height) and ``[projection]`` glOrtho(left, right, bottom, top, -1, 1)."""
     return f"""
 [framebuffer]
 width = {width}
 height = {height}
 [projection]
 kind = "ortho"
-left = 0.0
-right = {float(width)}
-bottom = 0.0
-top = {float(height)}
+left = {float(left)!r}
+right = {float(right)!r}
+bottom = {float(bottom)!r}
+top = {float(top)!r}
 near = -1.0
 far = 1.0
 """
+
+
+def pixel_grid(width: int = 16, height: int = 16) -> str:
+    """``[framebuffer]`` and ``[projection]`` of a scene whose model coordinates are window
+    coordinates: glOrtho(0, width, 0, height, -1, 1) on a width x height framebuffer, so a vertex
+    (x, y) lands exactly on window position (x, y) and every float32 operation is exact."""
+    return ortho_header(width, height, 0, width, 0, height)
 
 
 def unit_square(width: int = 16, height: int = 16) -> str:
     """``[framebuffer]`` and ``[projection]`` of glOrtho(-1, 1, -1, 1, -1, 1) on a width x height
     framebuffer: model coordinates in [-1, 1] cover the window (the tests' plain scenes)."""
-    return f"""
-[framebuffer]
-width = {width}
-height = {height}
-[projection]
-kind = "ortho"
-left = -1.0
-right = 1.0
-bottom = -1.0
-top = 1.0
-near = -1.0
-far = 1.0
-"""
+    return ortho_header(width, height, -1, 1, -1, 1)
 
 
 def frustum_slab(gap: float, width: int = 16, height: int = 16) -> str:
