@@ -45,6 +45,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import allocator
 from .batching import DEFAULT_LIMITS, BatchLimits
 from .frame import Frame, StageRecord
 from .options import RenderOptions
@@ -96,6 +97,7 @@ def render(scene: Scene, options: RenderOptions | None = None, *, batch: bool | 
     ``dataclasses.replace(DEFAULT_STAGES, assemble=...)``); ``limits`` sizes the chunks.
     """
     opts = options or RenderOptions()
+    allocator.tune()  # once per process: NumPy's temporaries reuse heap pages (renderer.allocator)
     t0 = time.perf_counter()
     # a frame's objects (window primitives, arrays) form no reference cycles: the cyclic garbage
     # collector would only traverse them, again and again, while a million of them are made

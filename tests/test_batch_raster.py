@@ -183,3 +183,68 @@ def test_default_auto_mode_is_identical(seed: int):
     for precision in ("float64", "exact") if seed < 2 else ("float64",):
         opts = make_options("mesa", precision=precision)
         assert_same_frame(render(scene, opts), render(scene, opts, batch=False))
+
+
+def _span_disagreements(seed: int) -> int:
+    """Rows (of 200 random triangles per trial: small, large, on half-pixels, with horizontal and
+    vertical edges) where the fixed-point span solver (rasterize_triangles_batch.fixed_point_ends)
+    and the float estimate-then-verify search give other ends."""
+    from renderer.numbers import get_precision
+    from renderer.stages import rasterize_triangles_batch as tb
+
+    rng = np.random.default_rng(seed)
+    prec = get_precision("float64")
+    differ = 0
+    for trial in range(24):
+        opts = make_options("mesa", precision="float64", tie_rule=("left-bottom", "right-top")[trial % 2])
+        T = 200
+        scale = (4, 40, 300)[trial % 3]
+        xy = rng.uniform(-scale / 4, scale, (T, 3, 2))
+        if trial % 4 == 0:
+            xy = np.round(xy * 2) / 2  # vertices on pixel centres and edges: ties
+        if trial % 5 == 0:
+            xy[:, 1, 1] = xy[:, 0, 1]  # horizontal edges
+        if trial % 7 == 0:
+            xy[:, 2, 0] = xy[:, 1, 0]  # vertical edges
+        xyz = np.concatenate([xy, rng.uniform(0, 1, (T, 3, 1))], axis=2)
+        s = tb.setup(xyz, np.ones((T, 3)), rng.uniform(0, 1, (T, 3, 4)), opts, prec, (0, 0, 64, 48))
+        assert tb.fixed_point_exact(s, opts)
+        solved = tb.spans(s, opts, prec)
+        searched_path = tb.fixed_point_exact
+        try:
+            tb.fixed_point_exact = lambda *a: False
+            searched = tb.spans(s, opts, prec)
+        finally:
+            tb.fixed_point_exact = searched_path
+        ok = ~np.isin(searched.tri, searched.failed)
+        differ += int(((solved.xl != searched.xl) | (solved.xr != searched.xr))[ok].sum())
+    return differ
+
+
+def test_fixed_point_spans_are_the_searched_spans():
+    """In fixed point (the mesa profile) the span ends are solved in exact integers; they equal
+    the float estimate-then-verify search's (itself tested against the per-triangle code above)."""
+    assert _span_disagreements(0) == 0
+
+
+_PLANTED_SPANS = {  # (text in fixed_point_ends, what a bug would write instead)
+    "owned edges strict": ("np.where(owned, -a, b + 1)", "np.where(owned, b + 1, b + 1)"),
+    "ceil as floor": ("a, b = C // d, -C // d", "a, b = C // d, -(C // d)"),
+    "horizontal ties lost": ("((C == 0) & owned)", "((C == 0) & ~owned)"),
+}
+
+
+@pytest.mark.parametrize("bug", sorted(_PLANTED_SPANS))
+def test_a_planted_span_solver_bug_is_caught(monkeypatch, bug: str):
+    import inspect
+    import textwrap
+
+    from renderer.stages import rasterize_triangles_batch as tb
+
+    src = textwrap.dedent(inspect.getsource(tb.fixed_point_ends))
+    old, new = _PLANTED_SPANS[bug]
+    assert src.count(old) == 1
+    namespace = dict(vars(tb))
+    exec(compile(src.replace(old, new), tb.__file__, "exec"), namespace)
+    monkeypatch.setattr(tb, "fixed_point_ends", namespace["fixed_point_ends"])
+    assert _span_disagreements(0) > 0

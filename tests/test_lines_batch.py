@@ -89,10 +89,10 @@ def test_segments_the_batch_cannot_take_go_one_by_one(monkeypatch):
         assert_same_frame(*both(scene, make_options("mesa", precision="float64")))
 
 
-@pytest.mark.parametrize("precision", ["float32", "float64"])
-@pytest.mark.parametrize("profile", ["default", "mesa"])
-def test_rasterize_segments_equals_rasterize_segment(profile: str, precision: str):
-    """The kernel alone against the per-segment function: positions, order, depth, colour."""
+def _segments_unlike_rasterize_segment(profile: str, precision: str) -> int:
+    """How many of 300 segments (zero-length, horizontal, 45-degree, on half-pixels and random)
+    rasterize_segments gives other fragments (positions, order, depth, colour) than
+    rasterize_segment, at widths 1 and 3."""
     prec = get_precision(precision)
     opts = make_options(profile, precision=precision)
     rng = np.random.default_rng(len(profile) + len(precision))
@@ -101,19 +101,52 @@ def test_rasterize_segments_equals_rasterize_segment(profile: str, precision: st
     xy[:20, 1] = xy[:20, 0]  # zero length
     xy[20:40, 1, 1] = xy[20:40, 0, 1]  # horizontal
     xy[40:60, 1] = xy[40:60, 0] + rng.integers(-5, 6, (20, 1))  # 45 degrees
+    xy[60:80, 1, 1] = xy[60:80, 0, 1] - (xy[60:80, 1, 0] - xy[60:80, 0, 0])  # -45 degrees
     xyz = np.concatenate([xy, rng.uniform(0, 1, (S, 2, 1))], axis=2).astype(prec.dtype)
     inv_w = rng.uniform(0.2, 2, (S, 2)).astype(prec.dtype)
     cols = rng.uniform(0, 1, (S, 2, 4)).astype(prec.dtype)
+    unlike = 0
     for width in (1.0, 3.0):
         frags, bad = lb.rasterize_segments(xyz, inv_w, cols, opts, prec, width)
         assert not bad.any()
         for k in range(S):
             ref = rasterize_segment(xyz[k], inv_w[k], cols[k], opts, prec, width)
             sel = frags.seg == k
-            np.testing.assert_array_equal(frags.x[sel], ref.x)
-            np.testing.assert_array_equal(frags.y[sel], ref.y)
-            np.testing.assert_array_equal(frags.z[sel], ref.z)
-            np.testing.assert_array_equal(frags.color[sel], ref.color)
+            same = all(np.array_equal(a, b) for a, b in ((frags.x[sel], ref.x), (frags.y[sel], ref.y),
+                                                         (frags.z[sel], ref.z), (frags.color[sel], ref.color)))
+            unlike += not same
+    return unlike
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+@pytest.mark.parametrize("profile", ["default", "mesa"])
+def test_rasterize_segments_equals_rasterize_segment(profile: str, precision: str):
+    """The kernel alone against the per-segment function: positions, order, depth, colour."""
+    assert _segments_unlike_rasterize_segment(profile, precision) == 0
+
+
+_PLANTED = {  # (text in rasterize_lines_batch._exits_diamond, what a bug would write instead)
+    "den = 0 rule lost": ("if zero_s.any():", "if False:"),
+    "pairs not re-signed for y-major segments": ("sigma = np.where(major == 0, 1.0, -1.0)", "sigma = np.ones(len(major))"),
+    "t_lo from the wrong plane": ("np.where(up, q2, q1)", "np.where(up, q1, q2)"),
+}
+
+
+@pytest.mark.parametrize("bug", sorted(_PLANTED))
+def test_a_planted_diamond_bug_is_caught(monkeypatch, bug: str):
+    """The per-candidate diamond test shares terms across a column's candidates and pairs the
+    opposite half-planes (rasterize_lines_batch._exits_diamond); the comparison above catches
+    each of these mistakes, planted in a copy of its source."""
+    import inspect
+    import textwrap
+
+    src = textwrap.dedent(inspect.getsource(lb._exits_diamond))
+    old, new = _PLANTED[bug]
+    assert src.count(old) == 1
+    namespace = dict(vars(lb))
+    exec(compile(src.replace(old, new), lb.__file__, "exec"), namespace)
+    monkeypatch.setattr(lb, "_exits_diamond", namespace["_exits_diamond"])
+    assert _segments_unlike_rasterize_segment("mesa", "float64") > 0
 
 
 def test_non_finite_and_huge_segments_are_handed_back():

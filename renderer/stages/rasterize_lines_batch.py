@@ -51,7 +51,7 @@ import numpy as np
 
 from ..numbers import Precision
 from ..options import RenderOptions
-from .rasterize_lines import DIAMOND_HALF_PLANES, endpoint_nudge
+from .rasterize_lines import endpoint_nudge
 from .rasterize_triangles import snap
 
 MAX_COLUMNS = 1 << 16  # candidate columns per segment beyond which the per-segment code runs
@@ -104,9 +104,10 @@ def _gather(v: np.ndarray, counts: np.ndarray) -> np.ndarray:
 def diamond_candidates(cov: np.ndarray, opts: RenderOptions) -> tuple[np.ndarray, ...]:
     """The per-segment code's candidates and its diamond-exit decision, for S segments.
 
-    ``cov`` (S, 2, 2) float64 coverage endpoints. Returns (seg, px, py, keep, ok): candidate
-    pixels with their segment, in the per-segment order, whether each is produced, and (S,)
-    whether the segment stayed within the ranges this module handles."""
+    ``cov`` (S, 2, 2) float64 coverage endpoints. Returns (seg, px, py, ok): the candidate pixels
+    the diamond-exit rule produces, with their segment, in the per-segment order, and (S,)
+    whether the segment stayed within the ranges this module handles (the pixels of segments
+    that did not are left out)."""
     ex, ey = (float(v) for v in endpoint_nudge(opts))
     nudge = np.array([ex, ey])
     a = cov[:, 0] + nudge  # (S, 2)
@@ -130,55 +131,83 @@ def diamond_candidates(cov: np.ndarray, opts: RenderOptions) -> tuple[np.ndarray
         cseg = np.repeat(ar, ncol)
         start = np.cumsum(ncol) - ncol
         cols = _gather(lo, ncol) + (np.arange(int(ncol.sum()), dtype=np.int64) - _gather(start, ncol))
-        mj = major[cseg]
-        a_c, d_c = a[cseg], d[cseg]
-        ac_maj, ac_min = a_c[np.arange(len(cseg)), mj], a_c[np.arange(len(cseg)), 1 - mj]
-        dc_maj, dc_min = d_c[np.arange(len(cseg)), mj], d_c[np.arange(len(cseg)), 1 - mj]
+        a_maj_c, a_min_c = np.repeat(a_maj, ncol), np.repeat(a[ar, 1 - major], ncol)
+        d_maj_c, d_min_c = np.repeat(d[ar, major], ncol), np.repeat(d[ar, 1 - major], ncol)
         cmaj = cols.astype(np.float64) + 0.5
-        cmin = ac_min + (cmaj - ac_maj) * dc_min / dc_maj
+        cmin = a_min_c + (cmaj - a_maj_c) * d_min_c / d_maj_c
         rows_f = np.floor(cmin)
         bad_rows = ~np.isfinite(rows_f) | (np.abs(rows_f) > 2.0 ** 40)
         if bad_rows.any():
             ok[np.unique(cseg[bad_rows])] = False
             rows_f = np.where(bad_rows, 0.0, rows_f)
-        rows = rows_f.astype(np.int64)
     # three candidates per column: minor rows - 1, rows, rows + 1 (np.repeat(cols, 3) order)
-    seg = np.repeat(cseg, 3)
-    cand_major = np.repeat(cols, 3)
-    cand_minor = (rows[:, None] + np.arange(-1, 2)[None, :]).ravel()
-    m3 = np.repeat(mj, 3)
-    px = np.where(m3 == 0, cand_major, cand_minor)
-    py = np.where(m3 == 0, cand_minor, cand_major)
-    keep = _exits_diamond(a[seg], b[seg], px, py)
-    keep &= ok[seg]
-    return seg, px, py, keep, ok
+    keep = _exits_diamond(a, b, d, major, ncol, a_maj_c, cmaj, rows_f)
+    keep &= np.repeat(ok, 3 * ncol)
+    k = np.nonzero(keep)[0]
+    col = k // 3
+    cand_major = cols[col]
+    cand_minor = rows_f[col].astype(np.int64) + (k - 3 * col - 1)
+    x_major = major[cseg[col]] == 0
+    px = np.where(x_major, cand_major, cand_minor)
+    py = np.where(x_major, cand_minor, cand_major)
+    return cseg[col], px, py, ok
 
 
-def _exits_diamond(a: np.ndarray, b: np.ndarray, px: np.ndarray, py: np.ndarray) -> np.ndarray:
-    """``rasterize_lines._segment_exits_diamond`` per candidate (a, b: (n, 2) its segment's endpoints)."""
+def _exits_diamond(a: np.ndarray, b: np.ndarray, d: np.ndarray, major: np.ndarray, ncol: np.ndarray,
+                   a_maj_c: np.ndarray, cmaj: np.ndarray, rows_f: np.ndarray) -> np.ndarray:
+    """``rasterize_lines._segment_exits_diamond`` for every candidate, with the same float
+    values and decisions, computed once per segment or column where they do not depend on the
+    candidate.
+
+    ``a``, ``b``, ``d`` = b - a (S, 2) the segments' nudged endpoints; ``major`` (S,) their major
+    axis; ``ncol`` (S,) their columns; ``a_maj_c`` (C,) each column's a along the major axis,
+    ``cmaj`` (C,) the column's centre along the major axis;
+    ``rows_f`` (C,) the floor of the minor coordinate there. The candidates are the column's
+    minor rows - 1, rows, rows + 1, so their centres are ``rows_f + (-1/2, 1/2, 3/2)`` (exact:
+    half-integers below 2^40) and the centre along the major axis is the column's.
+
+    Why the values are the reference's. The reference forms, per half-plane (s1, s2) of
+    ``DIAMOND_HALF_PLANES``, w = s1 a_x' + s2 a_y' (a' = a - centre), num = 1/2 - w and
+    den = s1 d_x + s2 d_y. With u, v the major and minor components of a', the planes pair up:
+    (1, 1) and (-1, -1) have w = +-(u + v) and den = +-(d_x + d_y); (1, -1) and (-1, 1) have
+    w = +-(u - v) and den = +-sigma (d_x - d_y), sigma = 1 for an x-major segment and -1 for a
+    y-major one (there a_x' - a_y' = v - u). Negation is exact and IEEE addition commutes, so
+    each plane's (num, den) is (1/2 - w, den) or (1/2 + w, -den) of its pair, the same floats.
+    A plane with den > 0 lowers t_hi to num / den, one with den < 0 raises t_lo, and one with
+    den = 0 requires num > 0: within a pair one plane goes each way. The minimum and maximum are
+    exact, so the order of the planes does not change t_lo or t_hi (no NaN: the segments are
+    finite). The end test |b_x'| + |b_y'| < 1/2 is the same sum in major / minor order."""
     half = 0.5
-    cx = px.astype(np.float64) + half
-    cy = py.astype(np.float64) + half
-    ax, ay = a[:, 0] - cx, a[:, 1] - cy
-    bx, by = b[:, 0] - cx, b[:, 1] - cy
-    dx, dy = b[:, 0] - a[:, 0], b[:, 1] - a[:, 1]
-    n = len(px)
+    S = len(a)
+    ar = np.arange(S)
+    minor = 1 - major
+    n3 = 3 * ncol  # candidates per segment
+    u = np.repeat(a_maj_c - cmaj, 3)  # a' along the major axis, per column
+    ub = np.repeat(np.repeat(b[ar, major], ncol) - cmaj, 3)
+    c_min = (rows_f[:, None] + np.array([-0.5, 0.5, 1.5])[None, :]).ravel()
+    v = np.repeat(a[ar, minor], n3) - c_min
+    vb = np.repeat(b[ar, minor], n3) - c_min
+    sigma = np.where(major == 0, 1.0, -1.0)
+    n = len(u)
     t_lo = np.full(n, -np.inf)
     t_hi = np.full(n, np.inf)
     ok = np.ones(n, dtype=bool)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for s1, s2 in DIAMOND_HALF_PLANES:  # s1 X + s2 Y < 1/2 along X = ax + t dx, Y = ay + t dy
-            num = half - (s1 * ax + s2 * ay)
-            den = s1 * dx + s2 * dy
-            pos, neg = den > 0, den < 0
-            q = num / den
-            np.minimum(t_hi, q, out=t_hi, where=pos)  # den > 0: t_hi = min(t_hi, num / den)
-            np.maximum(t_lo, q, out=t_lo, where=neg)  # den < 0: t_lo = max(t_lo, num / den)
-            zero = ~(pos | neg)
-            if zero.any():  # den == 0 (or NaN): the half-plane must hold along the whole line
-                ok &= ~zero | (num > 0)
+        for w, den_s in ((u + v, d[:, 0] + d[:, 1]), (u - v, sigma * (d[:, 0] - d[:, 1]))):
+            den = np.repeat(den_s, n3)
+            up = np.repeat(den_s > 0, n3)
+            q1 = (half - w) / den  # the plane (num, den)
+            q2 = (half + w) / -den  # its opposite (num', -den)
+            hi, lo = np.where(up, q1, q2), np.where(up, q2, q1)
+            zero_s = ~(den_s > 0) & ~(den_s < 0)
+            if zero_s.any():  # den == 0: both planes must hold along the whole line, neither bounds t
+                zero = np.repeat(zero_s, n3)
+                ok &= ~zero | (((half - w) > 0) & ((half + w) > 0))
+                hi[zero], lo[zero] = np.inf, -np.inf
+            np.minimum(t_hi, hi, out=t_hi)
+            np.maximum(t_lo, lo, out=t_lo)
         hits = ok & (t_lo < t_hi) & (t_lo < 1) & (t_hi > 0)
-        b_inside = np.abs(bx) + np.abs(by) < half
+        b_inside = np.abs(ub) + np.abs(vb) < half
     return hits & ~b_inside
 
 
@@ -191,10 +220,11 @@ def rasterize_segments(xyz: np.ndarray, inv_w: np.ndarray, colors: np.ndarray, o
     Returns the fragments of the good segments and ``bad`` (S,) bool: the segments to
     rasterize with ``rasterize_segment`` (their fragments are not in the result)."""
     cov, good = coverage_coordinates(xyz, opts)
-    seg, px, py, keep, ok = diamond_candidates(np.where(good[:, None, None], cov, 0.0), opts)
+    seg, xs, ys, ok = diamond_candidates(np.where(good[:, None, None], cov, 0.0), opts)
     bad = ~(good & ok)
-    keep &= ~bad[seg]
-    seg, xs, ys = seg[keep], px[keep], py[keep]
+    if bad.any():
+        live = ~bad[seg]
+        seg, xs, ys = seg[live], xs[live], ys[live]
     # attributes, as rasterize_segment (its expressions, in the precision)
     dt = prec.dtype.type
     half, one = dt(0.5), dt(1)

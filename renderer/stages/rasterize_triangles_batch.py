@@ -262,8 +262,11 @@ def spans(s: Setup, opts: RenderOptions, prec: Precision, certify: Any = None,
     row_tri = np.repeat(np.arange(len(ny)), ny)
     start = np.cumsum(ny) - ny
     gy = _take(s.y0, row_tri) + (np.arange(n_rows) - np.repeat(start, ny))
-    py = pixel_centres(gy, opts, prec)
     x0, x1 = _take(s.x0, row_tri), _take(s.x1, row_tri)
+    if certify is None and fixed_point_exact(s, opts):
+        xl, xr = fixed_point_ends(s, opts, row_tri, gy, x0, x1)
+        return Rows(row_tri, gy, xl, xr, np.zeros(0, np.int64))
+    py = pixel_centres(gy, opts, prec)
     xl, xr = x0.copy(), x1.copy()
     failed: list[np.ndarray] = []
     for k in range(3):
@@ -342,6 +345,64 @@ def spans(s: Setup, opts: RenderOptions, prec: Precision, certify: Any = None,
                 failed.append(bad)
     bad_tri = np.unique(row_tri[np.concatenate(failed)]) if failed else np.zeros(0, np.int64)
     return Rows(row_tri, gy, xl, xr, bad_tri)
+
+
+# |coverage coordinates| (fixed-point units) below which fixed_point_ends' integers stay below 2^62
+_SOLVE_LIMIT = 2 ** 29
+
+
+def fixed_point_exact(s: Setup, opts: RenderOptions) -> bool:
+    """Whether :func:`fixed_point_ends` applies: fixed point (``subpixel_bits`` > 0), int64
+    coverage coordinates and pixel centres within ``_SOLVE_LIMIT`` (then every product and sum
+    below is an exact int64)."""
+    if opts.subpixel_bits <= 0 or s.A0.dtype != np.int64 or not len(s.A0):
+        return False
+    unit = 1 << opts.subpixel_bits
+    reach = max(int(np.abs(s.A0).max()), int(np.abs(s.A1).max()), int(np.abs(s.A0 + s.dX).max()),
+                int(np.abs(s.A1 + s.dY).max()))
+    centres = unit * (max(int(np.abs(s.x0).max()), int(np.abs(s.x1).max()), int(np.abs(s.y0).max()),
+                          int(np.abs(s.y1).max())) + 1)
+    return reach < _SOLVE_LIMIT and centres < _SOLVE_LIMIT
+
+
+def fixed_point_ends(s: Setup, opts: RenderOptions, row_tri: np.ndarray, gy: np.ndarray, x0: np.ndarray,
+                     x1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The covered x interval of every row, solved in exact integers (fixed point only).
+
+    In fixed point the per-triangle code's edge function at pixel (x, y), centre (x u, y u) with
+    u = 2^subpixel_bits (:func:`pixel_centres`), is the exact int64
+
+        e(x) = +-(dX (y u - A_y) - dY (x u - A_x)) = C - D x,
+        C = +-(dX (y u - A_y) + dY A_x),  D = +-dY u
+
+    (the sign is ``neg``'s; the same value, rearranged, because integer arithmetic below 2^63 is
+    exact: :func:`fixed_point_exact`). The pixel passes the edge where e > 0, or e >= 0 on an
+    owned edge (:func:`_edge_pass`). For D = 0 that holds on the whole row or on none of it; for
+    D < 0 it holds for x >= floor(-C / |D|) + 1 (x >= ceil(-C / |D|) = -floor(C / |D|) when
+    owned), a left end; for D > 0 for x <= ceil(C / D) - 1 = -floor(-C / D) - 1
+    (x <= floor(C / D) when owned), a right end. So each end is the per-triangle code's own
+    decision, found without a search; the ends are clipped to the row's pixel range as
+    :func:`spans` clips them, so the Rows are identical."""
+    unit = 1 << opts.subpixel_bits
+    xl, xr = x0.copy(), x1.copy()
+    py = gy * unit
+    for k in range(3):
+        sgn = np.where(s.neg[:, k], -1, 1)
+        P = sgn * s.dX[:, k]
+        Q = sgn * (s.dY[:, k] * s.A0[:, k] - s.dX[:, k] * s.A1[:, k])
+        D = _take(sgn * s.dY[:, k] * unit, row_tri)
+        C = _take(P, row_tri) * py + _take(Q, row_tri)
+        owned = _take(s.owned[:, k], row_tri)
+        d = np.abs(D)
+        d[d == 0] = 1
+        a, b = C // d, -C // d  # floor(C / |D|), floor(-C / |D|)
+        left = np.clip(np.where(owned, -a, b + 1), x0, x1 + 1)
+        right = np.clip(np.where(owned, a, -b - 1), x0 - 1, x1)
+        xl = np.where(D < 0, np.maximum(xl, left), xl)
+        xr = np.where(D > 0, np.minimum(xr, right), xr)
+        flat_fail = (D == 0) & ~((C > 0) | ((C == 0) & owned))
+        xr = np.where(flat_fail, x0 - 1, xr)
+    return xl, xr
 
 
 @dataclass
@@ -522,4 +583,4 @@ def cut_groups(weights: np.ndarray, cut: np.ndarray, budget: int | Callable[[], 
 
 
 __all__ = ["Setup", "Rows", "Fragments", "Shader", "setup", "spans", "expand", "chunks", "cut_groups",
-           "exotic_triangles", "pixel_centres"]
+           "exotic_triangles", "pixel_centres", "fixed_point_exact", "fixed_point_ends"]
