@@ -177,14 +177,17 @@ class AdaptiveLines:
         hi = np.where(ok, hi, -1).astype(np.int64)
         ncol = np.maximum(hi - lo + 1, 0)
         seg = np.repeat(np.arange(S), ncol)
-        col = lo[seg] + (np.arange(int(ncol.sum())) - np.repeat(np.cumsum(ncol) - ncol, ncol))
-        mj = major[seg]
+        col = np.repeat(lo, ncol) + (np.arange(int(ncol.sum())) - np.repeat(np.cumsum(ncol) - ncol, ncol))
+        mj = np.repeat(major, ncol)
+        ar = np.arange(S)
+        minor = 1 - major
+
+        def per_column(v: np.ndarray, axis: np.ndarray) -> np.ndarray:  # v[seg, axis[seg]], per column
+            return np.repeat(v[ar, axis], ncol)
+
         with np.errstate(all="ignore"):
-            amaj = np.take_along_axis(a[seg], mj[:, None], 1)[:, 0]
-            amin = np.take_along_axis(a[seg], 1 - mj[:, None], 1)[:, 0]
-            ramin = np.take_along_axis(ra[seg], 1 - mj[:, None], 1)[:, 0]
-            dmaj = np.take_along_axis(d[seg], mj[:, None], 1)[:, 0]
-            dmin = np.take_along_axis(d[seg], 1 - mj[:, None], 1)[:, 0]
+            amaj, amin, ramin = per_column(a, major), per_column(a, minor), per_column(ra, minor)
+            dmaj, dmin = per_column(d, major), per_column(d, minor)
             cmin = amin + (col + 0.5 - amaj) * dmin / dmaj
             # Only the row floor(c*) can hold a produced pixel, c* the exact line's minor coordinate
             # at the column centre: a line of slope |s| <= 1 (the major axis) through the diamond of
@@ -192,8 +195,8 @@ class AdaptiveLines:
             # it misses the open diamond unless |v0| < 1/2. So the candidates are the rows of
             # [c - e, c + e], e bounding |c - c*|: a's radii, the slope's error over at most
             # |d_major| + 3 columns (rd 64 < |d_major| is checked above), and the float evaluation.
-            ramaj = np.take_along_axis(ra[seg], mj[:, None], 1)[:, 0]
-            rdm = rd.max(axis=1)[seg]
+            ramaj = per_column(ra, major)
+            rdm = np.repeat(rd.max(axis=1), ncol)
             e = ramin + ramaj + 2.1 * rdm * (1.0 + 3.0 / np.abs(dmaj)) + 1e-6
             base_row = np.floor(cmin - e)
             span = (np.floor(cmin + e) - base_row).astype(np.int64) + 1
@@ -201,19 +204,18 @@ class AdaptiveLines:
         bad_seg = np.unique(seg[~okc])
         ok[bad_seg] = False
         span = np.where(okc, span, 0)
-        cand = np.repeat(np.arange(len(col)), span)
         off = np.arange(int(span.sum())) - np.repeat(np.cumsum(span) - span, span)
-        cseg = seg[cand]
-        cmaj_pix = col[cand]
-        cmin_pix = base_row[cand].astype(np.int64) + off
-        cmj = mj[cand]
+        cseg = np.repeat(seg, span)  # the candidates' segments, nondecreasing
+        per_seg = np.bincount(cseg, minlength=S)  # candidates of each segment
+        cmaj_pix = np.repeat(col, span)
+        cmin_pix = np.repeat(base_row, span).astype(np.int64) + off
+        cmj = np.repeat(mj, span)
         px = np.where(cmj == 0, cmaj_pix, cmin_pix)
         py = np.where(cmj == 0, cmin_pix, cmaj_pix)
         exact_hit = None
         if opts.subpixel_bits > 0:  # dyadic endpoints: the exact decisions in integers (rasterize_lines_exact)
-            okseg = ok[cseg]
-            exact_hit = exits_diamond_dyadic(np.where(okseg[:, None], a[cseg], 0.0),
-                                             np.where(okseg[:, None], b[cseg], 0.0), px, py,
+            exact_hit = exits_diamond_dyadic(np.repeat(np.where(ok[:, None], a, 0.0), per_seg, axis=0),
+                                             np.repeat(np.where(ok[:, None], b, 0.0), per_seg, axis=0), px, py,
                                              max(nudge_bits(opts), opts.subpixel_bits + 1))
         if exact_hit is not None:
             hit, sure_hit = exact_hit, np.ones(len(px), bool)
@@ -223,8 +225,13 @@ class AdaptiveLines:
         self.stats["adaptive_edge_tests"] += len(px)
         keep = hit & ok[cseg]
         fs, fx, fy = cseg[keep], px[keep], py[keep]
-        order = np.lexsort((np.where(cmj[keep] == 0, fy, fx), np.where(cmj[keep] == 0, fx, fy), fs))
-        fs, fx, fy = fs[order], fx[order], fy[order]
+        # the exact code's order (segment, then the major and the minor coordinate): the candidates
+        # were made in it (columns ascending, rows ascending within a column); checked, not assumed
+        fmaj, fmin = np.where(cmj[keep] == 0, fx, fy), np.where(cmj[keep] == 0, fy, fx)
+        step_s, step_M, step_m = np.diff(fs), np.diff(fmaj), np.diff(fmin)
+        if not ((step_s > 0) | ((step_s == 0) & ((step_M > 0) | ((step_M == 0) & (step_m > 0))))).all():
+            order = np.lexsort((fmin, fmaj, fs))
+            fs, fx, fy = fs[order], fx[order], fy[order]
         zq, rgba, fok = self._attributes(fs, fx, fy, wv, wr, iv, ir, ks)
         ok[np.unique(fs[~fok])] = False
         x_major = (np.abs(xy[:, 1, 0] - xy[:, 0, 0]) >= np.abs(xy[:, 1, 1] - xy[:, 0, 1]))
@@ -298,28 +305,35 @@ class AdaptiveLines:
 
     def _attributes(self, fs: np.ndarray, fx: np.ndarray, fy: np.ndarray, wv: np.ndarray, wr: np.ndarray,
                     iv: np.ndarray, ir: np.ndarray, ks: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stored depth and RGBA8 of the width-1 fragments, certified (as rasterize_segment)."""
+        """Stored depth and RGBA8 of the width-1 fragments, certified (as rasterize_segment).
+
+        ``fs`` (nondecreasing) is each fragment's segment. What depends only on the segment (its
+        direction, major axis, end colours) is computed per segment and spread to its fragments
+        (``np.repeat``: the same operands, so the same values as per fragment); colours are
+        computed channel by channel."""
         opts, st = self.opts, self.ctx.state
         fmt = self.scene.framebuffer.depth_format
-        n = len(fs)
+        n, S = len(fs), len(wv)
+        cnt = np.bincount(fs, minlength=S)
+
+        def spread(v: np.ndarray) -> np.ndarray:  # per segment -> per fragment
+            return np.repeat(v, cnt, axis=0)
+
         with np.errstate(all="ignore"):
-            pa, rpa = wv[fs, 0, :2], wr[fs, 0, :2]
-            pb, rpb = wv[fs, 1, :2], wr[fs, 1, :2]
-            dd, rdd = b_sub(pb, rpb, pa, rpa)
+            pa_s, rpa_s = wv[:, 0, :2], wr[:, 0, :2]
+            dd_s, rdd_s = b_sub(wv[:, 1, :2], wr[:, 1, :2], pa_s, rpa_s)
             cx, cy = fx + 0.5, fy + 0.5
-            ok = (np.abs(dd) > rdd).any(axis=1)  # len2 != 0 certainly
+            ok = spread((np.abs(dd_s) > rdd_s).any(axis=1))  # len2 != 0 certainly
             if opts.line_interpolation == "major-axis":
-                gap, rgap = b_sub(np.abs(dd[:, 0]), rdd[:, 0], np.abs(dd[:, 1]), rdd[:, 1])
-                ok &= certain_sign(gap, rgap)
+                gap, rgap = b_sub(np.abs(dd_s[:, 0]), rdd_s[:, 0], np.abs(dd_s[:, 1]), rdd_s[:, 1])
+                ok &= spread(certain_sign(gap, rgap))
                 m = np.where(gap >= 0, 0, 1)
-                c_m = np.where(m == 0, cx, cy)
-                p_m = np.take_along_axis(pa, m[:, None], 1)[:, 0]
-                rp_m = np.take_along_axis(rpa, m[:, None], 1)[:, 0]
-                d_m = np.take_along_axis(dd, m[:, None], 1)[:, 0]
-                rd_m = np.take_along_axis(rdd, m[:, None], 1)[:, 0]
-                num, rnum = b_sub(c_m, 0.0, p_m, rp_m)
-                tv, rt = b_div(num, rnum, d_m, rd_m)
+                ar = np.arange(S)
+                c_m = np.where(spread(m) == 0, cx, cy)
+                num, rnum = b_sub(c_m, 0.0, spread(pa_s[ar, m]), spread(rpa_s[ar, m]))
+                tv, rt = b_div(num, rnum, spread(dd_s[ar, m]), spread(rdd_s[ar, m]))
             else:
+                pa, rpa, dd, rdd = spread(pa_s), spread(rpa_s), spread(dd_s), spread(rdd_s)
                 ux, rux = b_sub(cx, 0.0, pa[:, 0], rpa[:, 0])
                 uy, ruy = b_sub(cy, 0.0, pa[:, 1], rpa[:, 1])
                 p1, rp1 = b_mul(ux, rux, dd[:, 0], rdd[:, 0])
@@ -332,39 +346,42 @@ class AdaptiveLines:
             if opts.line_interpolation != "major-axis":  # major-axis extrapolates, as rasterize_segment
                 tv = np.clip(tv, 0.0, 1.0)  # clamping is 1-Lipschitz: the radius stands
             om, rom = b_sub(1.0, 0.0, tv, rt)
-            za, rza = b_mul(om, rom, wv[fs, 0, 2], wr[fs, 0, 2])
-            zb, rzb = b_mul(tv, rt, wv[fs, 1, 2], wr[fs, 1, 2])
+            za, rza = b_mul(om, rom, spread(wv[:, 0, 2]), spread(wr[:, 0, 2]))
+            zb, rzb = b_mul(tv, rt, spread(wv[:, 1, 2]), spread(wr[:, 1, 2]))
             z, rz = b_add(za, rza, zb, rzb)
             self.stats["adaptive_depths"] += n
             zq, sure_z = certain_depth(z, rz, fmt)
             self.stats["adaptive_exact_depths"] += int((~sure_z & ok).sum())
             ok &= sure_z
             self.stats["adaptive_colors"] += n
+            rgba = np.empty((n, 4), np.uint8)
+            sure_c = np.ones(n, bool)
             if st.shading == "flat":
-                fc = self.tri.col[self.provoking[ks[fs]]]
-                cv, rc = fc, np.zeros_like(fc)
+                fc = self.tri.col[self.provoking[ks]]  # (S, 4): certified exactly per segment
+                rgba[:] = spread(quantize_exact(fc, np.ones(fc.shape, bool)))
             else:
-                qa, rqa = b_mul(om, rom, iv[fs, 0], ir[fs, 0])
-                qb, rqb = b_mul(tv, rt, iv[fs, 1], ir[fs, 1])
+                qa, rqa = b_mul(om, rom, spread(iv[:, 0]), spread(ir[:, 0]))
+                qb, rqb = b_mul(tv, rt, spread(iv[:, 1]), spread(ir[:, 1]))
                 den, rden = b_add(qa, rqa, qb, rqb)
-                c0 = self.tri.col[self.segs[ks[fs], 0]]
-                c1 = self.tri.col[self.segs[ks[fs], 1]]
-                n0, rn0 = b_mul(qa[:, None], rqa[:, None], c0, 0.0)
-                n1, rn1 = b_mul(qb[:, None], rqb[:, None], c1, 0.0)
-                nn, rnn = b_add(n0, rn0, n1, rn1)
-                cv, rc = b_div(nn, rnn, den[:, None], rden[:, None])
-            ct = np.clip(cv, 0.0, 1.0) * 255
-            sure_ch = certain_round(ct, inflate(rc * 255 + U * ct))
-            rgba = np.rint(np.where(np.isfinite(ct), ct, 0.0)).astype(np.int64).astype(np.uint8)
-            if st.shading != "flat":  # a channel equal at both ends is that value exactly (qa + qb != 0)
-                const = (c0 == c1) & certain_sign(den, rden)[:, None]
-                if const.any():
-                    rgba = np.where(const, quantize_exact(c0, const), rgba)
-                    sure_ch |= const
-            else:
-                rgba = quantize_exact(cv, np.ones(cv.shape, bool))
-                sure_ch[:] = True
-            sure_c = sure_ch.all(axis=1)
+                c0, c1 = self.tri.col[self.segs[ks, 0]], self.tri.col[self.segs[ks, 1]]  # (S, 4)
+                # a channel equal at both ends is that value exactly (qa + qb != 0)
+                same = c0 == c1
+                exact_const = quantize_exact(c0, same)
+                den_sure = certain_sign(den, rden)
+                for ch in range(4):
+                    n0, rn0 = b_mul(qa, rqa, spread(c0[:, ch]), 0.0)
+                    n1, rn1 = b_mul(qb, rqb, spread(c1[:, ch]), 0.0)
+                    nn, rnn = b_add(n0, rn0, n1, rn1)
+                    cv, rc = b_div(nn, rnn, den, rden)
+                    ct = np.clip(cv, 0.0, 1.0) * 255
+                    sure_ch = certain_round(ct, inflate(rc * 255 + U * ct))
+                    out = np.rint(np.where(np.isfinite(ct), ct, 0.0)).astype(np.int64).astype(np.uint8)
+                    if same[:, ch].any():
+                        const = spread(same[:, ch]) & den_sure
+                        out = np.where(const, spread(exact_const[:, ch]), out)
+                        sure_ch |= const
+                    rgba[:, ch] = out
+                    sure_c &= sure_ch
             self.stats["adaptive_exact_colors"] += int((~sure_c & ok).sum())
             ok &= sure_c
         return zq, rgba, ok
