@@ -89,6 +89,17 @@ class Setup:
     AY: np.ndarray
     perm: np.ndarray = None  # type: ignore[assignment]  # (T, 3) the vertex order applied (counter-clockwise)
     _ones: list[bool] | None = field(default=None, init=False, repr=False, compare=False)  # ones_channels()
+    _rows: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)  # row_terms()
+
+    def row_terms(self) -> np.ndarray:
+        """(13, T) contiguous: BX_i, BY_i, AX_i (i = 0..2), a2 (1 where degenerate), AY_i -- the
+        Shader's per-row operands, stacked once per Setup so a group takes its rows in one call."""
+        if self._rows is None:
+            a2 = self.a2
+            if self.degenerate.any():  # no division by zero (exact Fractions raise): those rows are replaced
+                a2 = np.where(self.degenerate, a2.dtype.type(1) if a2.dtype != object else 1, a2)
+            self._rows = np.concatenate([self.BX.T, self.BY.T, self.AX.T, a2[None, :], self.AY.T])
+        return self._rows
 
     def ones_channels(self) -> list[bool]:
         """Per colour channel: is every vertex value 1 (alpha, mostly)? Asked once per Setup."""
@@ -135,11 +146,15 @@ def setup(xyz: np.ndarray, inv_w: np.ndarray, colors: np.ndarray, opts: RenderOp
     keep = np.nonzero(~_as_bool(area == 0))[0]
     flip = _as_bool(area[keep] < 0)
     order = np.where(flip[:, None], np.array([0, 2, 1]), np.array([0, 1, 2]))
-    rows = keep[:, None]
-    cov, xyz, inv_w, colors = cov[rows, order], xyz[rows, order], inv_w[rows, order], colors[rows, order]
+    if len(keep) < len(area):
+        cov, xyz, inv_w, colors = cov[keep], xyz[keep], inv_w[keep], colors[keep]
+    if flip.any():  # vertices 1 and 2 swapped where the triangle is clockwise (data moves only)
+        cov, xyz, inv_w, colors = (np.where(flip.reshape((-1,) + (1,) * (v.ndim - 1)), v[:, [0, 2, 1]], v)
+                                   for v in (cov, xyz, inv_w, colors))
 
     # pixel range of the bounding box (centres i + 1/2 inside [min, max])
-    mn, mx = cov.min(axis=1), cov.max(axis=1)
+    mn = np.minimum(np.minimum(cov[:, 0], cov[:, 1]), cov[:, 2])
+    mx = np.maximum(np.maximum(cov[:, 0], cov[:, 1]), cov[:, 2])
     if unit is not None:
         lo, hi = -((-mn) // unit), mx // unit
     else:
@@ -465,16 +480,12 @@ class Shader:
         self._row_tri = rt
         cy = prec.array(_take(rows.y, used)) + half
         deg = s.degenerate[rt]
-        a2 = s.a2[rt]
-        if deg.any():  # no division by zero (exact Fractions raise): those rows are replaced below
-            a2 = np.where(deg, prec.scalar(1), a2)
-        # per used row, stacked (10, rows): U_i, BY_i, AX_i (i = 0..2), area2
-        assert s.BX.dtype == s.BY.dtype == s.AX.dtype == a2.dtype, "one type for the row terms (no cast)"
-        row = np.empty((10, len(rt)), dtype=a2.dtype)
-        row[0:3] = s.BX[rt].T * (cy - s.AY[rt].T)  # U_i = BX_i (cy - AY_i), each product as before
-        row[3:6] = s.BY[rt].T
-        row[6:9] = s.AX[rt].T
-        row[9] = a2
+        # per used row, stacked (10, rows): U_i, BY_i, AX_i (i = 0..2), area2 (1 where degenerate:
+        # those rows are replaced in lam)
+        assert s.BX.dtype == s.BY.dtype == s.AX.dtype == s.a2.dtype, "one type for the row terms (no cast)"
+        terms = np.take(s.row_terms(), rt, axis=1)
+        row = terms[:10]
+        row[0:3] = row[0:3] * (cy - terms[10:13])  # U_i = BX_i (cy - AY_i), each product as before
         self._row = row
         self._deg = deg
         self._lam: list[np.ndarray] | None = None
