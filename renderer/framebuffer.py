@@ -218,7 +218,7 @@ class Framebuffer:
             fw = (np.arange(n) if every else w) if sel is None else sel[w]
             c = np.asarray(color_of(fw))
             rgba = np.ascontiguousarray(c if quantized else quantize_color(c), dtype=np.uint8)
-            self.color.view(np.uint32)[pix, 0] = rgba.view(np.uint32)[:, 0]
+            self.color.view(np.uint32).reshape(-1)[pix] = rgba.view(np.uint32).reshape(-1)  # one uint32 per RGBA8 pixel
             self.primitive[pix] = prim if (every and sel is None) else prim[fw]
         self.counts["written"] += n_pass
 
@@ -272,7 +272,7 @@ class Framebuffer:
             c = np.asarray(color_of(fw))
             rgba = np.ascontiguousarray(c if quantized else quantize_color(c), dtype=np.uint8)
             pix = p[w]
-            self.color.view(np.uint32)[pix, 0] = rgba.view(np.uint32)[:, 0]
+            self.color.view(np.uint32).reshape(-1)[pix] = rgba.view(np.uint32).reshape(-1)  # one uint32 per RGBA8 pixel
             self.primitive[pix] = prim[fw]
         self.counts["written"] += n_pass
         return True

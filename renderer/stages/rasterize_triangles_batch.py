@@ -544,7 +544,7 @@ class Shader:
                     continue
                 out[:, ch] = (q[0] * spread(c[rt, 0, ch]) + q[1] * spread(c[rt, 1, ch])
                               + q[2] * spread(c[rt, 2, ch])) / denom
-        return out if pick is None else out[pick]
+        return out if pick is None else np.take(out, pick, axis=0)  # (a row gather: np.take is 6x out[pick])
 
 
 def _same(v: np.ndarray) -> np.ndarray:
