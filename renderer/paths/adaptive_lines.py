@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -354,34 +355,43 @@ class AdaptiveLines:
             self.stats["adaptive_exact_depths"] += int((~sure_z & ok).sum())
             ok &= sure_z
             self.stats["adaptive_colors"] += n
-            rgba = np.empty((n, 4), np.uint8)
-            sure_c = np.ones(n, bool)
             if st.shading == "flat":
                 fc = self.tri.col[self.provoking[ks]]  # (S, 4): certified exactly per segment
-                rgba[:] = spread(quantize_exact(fc, np.ones(fc.shape, bool)))
+                rgba, sure_c = spread(quantize_exact(fc, np.ones(fc.shape, bool))), np.ones(n, bool)
             else:
-                qa, rqa = b_mul(om, rom, spread(iv[:, 0]), spread(ir[:, 0]))
-                qb, rqb = b_mul(tv, rt, spread(iv[:, 1]), spread(ir[:, 1]))
-                den, rden = b_add(qa, rqa, qb, rqb)
-                c0, c1 = self.tri.col[self.segs[ks, 0]], self.tri.col[self.segs[ks, 1]]  # (S, 4)
-                # a channel equal at both ends is that value exactly (qa + qb != 0)
-                same = c0 == c1
-                exact_const = quantize_exact(c0, same)
-                den_sure = certain_sign(den, rden)
-                for ch in range(4):
-                    n0, rn0 = b_mul(qa, rqa, spread(c0[:, ch]), 0.0)
-                    n1, rn1 = b_mul(qb, rqb, spread(c1[:, ch]), 0.0)
-                    nn, rnn = b_add(n0, rn0, n1, rn1)
-                    cv, rc = b_div(nn, rnn, den, rden)
-                    ct = np.clip(cv, 0.0, 1.0) * 255
-                    sure_ch = certain_round(ct, inflate(rc * 255 + U * ct))
-                    out = np.rint(np.where(np.isfinite(ct), ct, 0.0)).astype(np.int64).astype(np.uint8)
-                    if same[:, ch].any():
-                        const = spread(same[:, ch]) & den_sure
-                        out = np.where(const, spread(exact_const[:, ch]), out)
-                        sure_ch |= const
-                    rgba[:, ch] = out
-                    sure_c &= sure_ch
+                rgba, sure_c = self._smooth_colors(om, rom, tv, rt, iv, ir, ks, spread)
             self.stats["adaptive_exact_colors"] += int((~sure_c & ok).sum())
             ok &= sure_c
         return zq, rgba, ok
+
+    def _smooth_colors(self, om: np.ndarray, rom: np.ndarray, tv: np.ndarray, rt: np.ndarray, iv: np.ndarray,
+                       ir: np.ndarray, ks: np.ndarray, spread: Any) -> tuple[np.ndarray, np.ndarray]:
+        """RGBA8 of the fragments at parameter ``tv`` (radius ``rt``; ``om`` = 1 - t), perspective
+        correct between the segments' end colours, channel by channel, and whether each is certain."""
+        n = len(tv)
+        rgba = np.empty((n, 4), np.uint8)
+        sure_c = np.ones(n, bool)
+        with np.errstate(all="ignore"):
+            qa, rqa = b_mul(om, rom, spread(iv[:, 0]), spread(ir[:, 0]))
+            qb, rqb = b_mul(tv, rt, spread(iv[:, 1]), spread(ir[:, 1]))
+            den, rden = b_add(qa, rqa, qb, rqb)
+            c0, c1 = self.tri.col[self.segs[ks, 0]], self.tri.col[self.segs[ks, 1]]  # (S, 4)
+            # a channel equal at both ends is that value exactly (qa + qb != 0)
+            same = c0 == c1
+            exact_const = quantize_exact(c0, same)
+            den_sure = certain_sign(den, rden)
+            for ch in range(4):
+                n0, rn0 = b_mul(qa, rqa, spread(c0[:, ch]), 0.0)
+                n1, rn1 = b_mul(qb, rqb, spread(c1[:, ch]), 0.0)
+                nn, rnn = b_add(n0, rn0, n1, rn1)
+                cv, rc = b_div(nn, rnn, den, rden)
+                ct = np.clip(cv, 0.0, 1.0) * 255
+                sure_ch = certain_round(ct, inflate(rc * 255 + U * ct))
+                out = np.rint(np.where(np.isfinite(ct), ct, 0.0)).astype(np.int64).astype(np.uint8)
+                if same[:, ch].any():
+                    const = spread(same[:, ch]) & den_sure
+                    out = np.where(const, spread(exact_const[:, ch]), out)
+                    sure_ch |= const
+                rgba[:, ch] = out
+                sure_c &= sure_ch
+        return rgba, sure_c

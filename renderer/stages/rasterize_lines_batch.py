@@ -28,10 +28,11 @@ Why it is the same, step by step (the per-segment code's steps, in its order):
 3. **Diamond exit.** Cyrus-Beck on the four half-planes ``s1 X + s2 Y < 1/2`` of the open
    diamond around each candidate's centre: per half-plane the per-segment code branches on
    the sign of the segment's ``den = s1 dx + s2 dy`` (min into t_hi when positive, max into
-   t_lo when negative, ``num > 0`` required when zero). Here the branch is a per-candidate
-   mask on that same den; ``np.minimum`` / ``np.maximum`` on the selected elements are the
-   per-segment code's operations (NaN propagates alike). The exit test ``|b_x| + |b_y| < 1/2``
-   is elementwise.
+   t_lo when negative, ``num > 0`` required when zero). Here the opposite half-planes are
+   taken in pairs, whose values are exact negations of each other, the branch is a selection
+   by the sign of the pair's den, and the terms along the major axis are computed once per
+   column (:func:`_exits_diamond` has the argument); the minimum and maximum are exact, so
+   their order does not matter. The exit test ``|b_x| + |b_y| < 1/2`` is the same sum.
 
 4. **Attributes** (``rasterize_segment``): t along the major axis (llvmpipe) or the clamped
    projection, depth ``(1 - t) z_a + t z_b`` and the perspective-correct colour, all in the

@@ -28,8 +28,9 @@ colours in ``float32``, ``float64`` and ``exact``:
    per-triangle code's own expression at the end pixel and its neighbour (moving by one until
    both agree). Either way the result is the per-triangle code's decision, found at 0 or 2
    pixels per edge and row instead of at every pixel of the box. In fixed point
-   (``subpixel_bits`` > 0) the edge function is exact int64 and monotone too; in the ``exact``
-   mode it is exact.
+   (``subpixel_bits`` > 0) the edge function is exact int64 and linear in x, so each end is
+   solved by one floor division instead (:func:`fixed_point_ends`); in the ``exact`` mode it
+   is exact.
 
 3. **Attributes** (barycentrics, depth, perspective-correct colour) for the fragments, per
    fragment with the per-triangle code's formula and operation order; the colour is computed
