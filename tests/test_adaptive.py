@@ -157,3 +157,15 @@ def test_depth_fallbacks_by_the_plane_equal_exact():
         assert_same_as_exact(render(scene, make_options("mesa", precision="exact")), adapt)
         taken += adapt.counts["adaptive_plane_depths"]
     assert taken > 0
+
+
+def test_rows_all_reads_four_bools_as_one_word():
+    """adaptive_triangles._rows_all (a (n, 4) bool array's rows, one uint32 each) is .all(axis=1),
+    also for a non-contiguous array (the fallback)."""
+    from renderer.paths.adaptive_triangles import _rows_all
+
+    rng = np.random.default_rng(5)
+    b = rng.random((4000, 4)) < 0.8
+    assert np.array_equal(_rows_all(b), b.all(axis=1)) and not _rows_all(b).all() and _rows_all(b).any()
+    assert np.array_equal(_rows_all(b[::2]), b[::2].all(axis=1))
+    assert np.array_equal(_rows_all(np.ones((3, 4), bool)), [True] * 3)

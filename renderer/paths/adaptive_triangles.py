@@ -260,18 +260,26 @@ class AdaptiveTriangles:
             return
         first_id = ctx.new_ids(n_emit)
         self.first_id = first_id
-        # the window records; the float sub-triangles (ball windows), in rank order
-        windows: list[Any] = [None] * n_emit
-        r_tri = np.nonzero(self.item_cls == 0)[0]
-        for r, wv in zip(r_tri.tolist(), win_in[0][item_ref[r_tri]]):
-            windows[r] = wv
-        for r in np.nonzero(self.item_cls == 1)[0].tolist():
-            windows[r] = polys[item_ref[r]][1][0]
-        for r in np.nonzero(self.item_cls == 2)[0].tolist():
-            windows[r] = to_float64(self.prim_exact(int(self.item_k[r]))[2][0])
+        # the window records, made when first asked for (frame.WindowPrimitives), from the classes
+        # as they are now: the float sub-triangles (ball windows), in rank order
+        cls = self.item_cls.copy()
+        r_tri = np.nonzero(cls == 0)[0]
+
+        def windows() -> list[Any]:
+            out: list[Any] = [None] * n_emit
+            for r, wv in zip(r_tri.tolist(), np.take(win_in[0], item_ref[r_tri], axis=0)):
+                out[r] = wv
+            for r in np.nonzero(cls == 1)[0].tolist():
+                out[r] = polys[item_ref[r]][1][0]
+            for r in np.nonzero(cls == 2)[0].tolist():
+                out[r] = to_float64(self.prim_exact(int(self.item_k[r]))[2][0])
+            return out
+
         ctx.add_primitives(first_id, self.index, "polygon", windows, (self.item_k + base).tolist())
-        parts = [(r_tri, tuple(x[item_ref[r_tri]] for x in win_in) +
-                  (self.col[tris[self.item_k[r_tri]]], np.zeros((len(r_tri), 3, 4))), np.zeros(len(r_tri), np.int64))]
+        ref = item_ref[r_tri]
+        parts = [(r_tri, tuple(np.take(x, ref, axis=0) for x in win_in) +
+                  (np.take(self.col, tris[self.item_k[r_tri]], axis=0), np.zeros((len(r_tri), 3, 4))),
+                  np.zeros(len(r_tri), np.int64))]
         for r in np.nonzero(self.item_cls == 1)[0].tolist():
             wv = polys[item_ref[r]][1]
             m = len(wv[0]) - 2
@@ -619,12 +627,12 @@ class _FloatRaster:
             out = np.rint(np.where(np.isfinite(tt), tt, 0)).astype(np.int64).astype(np.uint8)
             # a channel equal at the three vertices is that value exactly, wherever sum q_i != 0
             # (certain when the static bound exists: it needs the denominator's lower bound > 0)
-            cm, cq = bounds["const"][t], bounds["const_q"][t]
+            cm, cq = np.take(bounds["const"], t, axis=0), np.take(bounds["const_q"], t, axis=0)  # (rows: take)
             use = cm & np.isfinite(rc)[:, None]
             if use.any():
                 out = np.where(use, cq, out)
                 sure_ch |= use
-            sure = sure_ch.all(axis=1)
+            sure = _rows_all(sure_ch)
         todo = np.nonzero(~sure)[0]
         if len(todo):  # second bound: from this fragment's own denominator
             tq = t[todo]
@@ -747,3 +755,12 @@ def _static_bounds(s: Any, XR: np.ndarray, IR: np.ndarray, CR: np.ndarray, opts:
     out["const"] = const
     out["const_q"] = quantize_exact(s.colors[:, 0], const)
     return out
+
+
+def _rows_all(b: np.ndarray) -> np.ndarray:
+    """``b.all(axis=1)`` for a C-contiguous (n, 4) bool array: its four bytes (each 0 or 1) read as
+    one uint32 are 0x01010101 exactly when all are 1 (any byte order); a reduction over an axis
+    of 4 costs several times more."""
+    if b.ndim == 2 and b.shape[1] == 4 and b.dtype == bool and b.flags.c_contiguous:
+        return b.view(np.uint32)[:, 0] == 0x01010101
+    return b.all(axis=1)
