@@ -236,15 +236,8 @@ _PLANTED_SPANS = {  # (text in fixed_point_ends, what a bug would write instead)
 
 @pytest.mark.parametrize("bug", sorted(_PLANTED_SPANS))
 def test_a_planted_span_solver_bug_is_caught(monkeypatch, bug: str):
-    import inspect
-    import textwrap
-
     from renderer.stages import rasterize_triangles_batch as tb
+    from tests.planted import planted_copy
 
-    src = textwrap.dedent(inspect.getsource(tb.fixed_point_ends))
-    old, new = _PLANTED_SPANS[bug]
-    assert src.count(old) == 1
-    namespace = dict(vars(tb))
-    exec(compile(src.replace(old, new), tb.__file__, "exec"), namespace)
-    monkeypatch.setattr(tb, "fixed_point_ends", namespace["fixed_point_ends"])
+    monkeypatch.setattr(tb, "fixed_point_ends", planted_copy(tb, "fixed_point_ends", *_PLANTED_SPANS[bug]))
     assert _span_disagreements(0) > 0

@@ -137,15 +137,9 @@ def test_a_planted_diamond_bug_is_caught(monkeypatch, bug: str):
     """The per-candidate diamond test shares terms across a column's candidates and pairs the
     opposite half-planes (rasterize_lines_batch._exits_diamond); the comparison above catches
     each of these mistakes, planted in a copy of its source."""
-    import inspect
-    import textwrap
+    from tests.planted import planted_copy
 
-    src = textwrap.dedent(inspect.getsource(lb._exits_diamond))
-    old, new = _PLANTED[bug]
-    assert src.count(old) == 1
-    namespace = dict(vars(lb))
-    exec(compile(src.replace(old, new), lb.__file__, "exec"), namespace)
-    monkeypatch.setattr(lb, "_exits_diamond", namespace["_exits_diamond"])
+    monkeypatch.setattr(lb, "_exits_diamond", planted_copy(lb, "_exits_diamond", *_PLANTED[bug]))
     assert _segments_unlike_rasterize_segment("mesa", "float64") > 0
 
 
