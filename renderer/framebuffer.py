@@ -297,7 +297,7 @@ class Framebuffer:
         m = np.nonzero(multi)[0]
         if len(m) == 0:
             return passed
-        order = m[np.argsort(p[m], kind="stable")]
+        order = m[pixel_order(p[m], self.spec.width * self.spec.height)]
         ps, zs, bs = p[order], zq[order], b[order]
         start = np.ones(len(ps), bool)
         start[1:] = ps[1:] != ps[:-1]
@@ -368,7 +368,7 @@ class Framebuffer:
         if not multi.any():
             return w
         m = np.nonzero(multi)[0]
-        order = m[np.argsort(pw[m], kind="stable")]
+        order = m[pixel_order(pw[m], self.spec.width * self.spec.height)]
         ps = pw[order]
         last = np.ones(len(ps), bool)
         last[:-1] = ps[1:] != ps[:-1]
@@ -387,6 +387,19 @@ class Framebuffer:
         else:
             depth = stored_to_float(self.depth, self.spec.depth_format)
         return self.color.reshape(h, w, 4).copy(), depth.reshape(h, w), self.primitive.reshape(h, w).copy()
+
+
+def pixel_order(p: np.ndarray, size: int) -> np.ndarray:
+    """``np.argsort(p, kind="stable")`` for pixel indices 0 <= p < size: the keys p n + i
+    (i = 0..n-1) are distinct and ordered as (pixel, position), so sorting them by value and
+    taking i = key mod n is the stable order; a value sort is 3-5x faster than a stable
+    argsort of random pixels (NumPy's timsort). Keys must stay below 2^63."""
+    n = len(p)
+    if n == 0 or size * n >= 1 << 62:
+        return np.argsort(p, kind="stable")
+    key = p.astype(np.int64) * n + np.arange(n, dtype=np.int64)
+    key.sort()
+    return key % n
 
 
 def _order_keys(zs: np.ndarray, bs: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:

@@ -241,3 +241,15 @@ def test_a_planted_span_solver_bug_is_caught(monkeypatch, bug: str):
 
     monkeypatch.setattr(tb, "fixed_point_ends", planted_copy(tb, "fixed_point_ends", *_PLANTED_SPANS[bug]))
     assert _span_disagreements(0) > 0
+
+
+def test_pixel_order_is_the_stable_argsort():
+    """framebuffer.pixel_order (a value sort of p n + i) orders fragments as a stable argsort by pixel."""
+    from renderer.framebuffer import pixel_order
+
+    rng = np.random.default_rng(3)
+    for n, size in ((0, 10), (1, 10), (7, 3), (5000, 64), (20000, 65536)):
+        p = rng.integers(0, size, n)
+        np.testing.assert_array_equal(pixel_order(p, size), np.argsort(p, kind="stable"))
+    big = np.array([3, 1, 3, 0])  # keys that would pass 2^62: the stable argsort itself
+    np.testing.assert_array_equal(pixel_order(big, 1 << 61), [3, 1, 0, 2])
