@@ -122,6 +122,8 @@ def stored_range(s: Setup, rows: Rows, r: np.ndarray, prec: Precision, fb: Frame
 def _stored(z: np.ndarray, dt: np.dtype, toward: float, fb: Framebuffer) -> np.ndarray:
     """The stored depth of ``z`` (float64) taken to the fragments' type ``dt`` rounding towards
     ``toward``, so that it bounds the stored depth of any fragment value beyond it."""
+    if dt == np.float64:  # the bound is in the fragments' type already: nothing to round
+        return fb.quantize_depth(z, fb.spec.depth_format)
     c = z.astype(dt)
     wrong = (c.astype(np.float64) > z) if toward < 0 else (c.astype(np.float64) < z)
     c = np.where(wrong, np.nextafter(c, dt.type(toward)), c)
