@@ -7,8 +7,9 @@ freed, or, once the dynamic threshold has risen, from the heap, whose top is giv
 system whenever more than twice that threshold is free (``mallopt(3)``: M_MMAP_THRESHOLD,
 M_TRIM_THRESHOLD). Either way the next temporary touches fresh pages, and each first touch is a
 page fault. Measured on the lines benchmark scene alone (2026-12-17, this project's 2-core
-machine, ``scripts`` in docs/performance.md): 3 400 minor faults per render and 30 ms, against
-5 faults and 13 ms with the thresholds below; the other scenes lose 500-1 600 faults per render.
+machine; docs/performance.md, "The C allocator"): 3 400 minor faults per render and 30 ms,
+against 5 faults and 13 ms with the thresholds below; the other triangle scenes took 500-1 600
+faults per render.
 
 :func:`tune` raises both thresholds with ``mallopt`` (glibc only; a no-op elsewhere):
 
