@@ -299,6 +299,7 @@ class Framebuffer:
             return passed
         order = m[pixel_order(p[m], self.spec.width * self.spec.height)]
         ps, zs, bs = p[order], zq[order], b[order]
+        self._sorted = (p, order, ps)  # the repeated pixels' fragments by pixel, for _last_passing
         start = np.ones(len(ps), bool)
         start[1:] = ps[1:] != ps[:-1]
         if func == "notequal":  # M = the previous fragment's depth, the buffer's at a pixel's first
@@ -359,6 +360,19 @@ class Framebuffer:
     def _last_passing(self, p: np.ndarray, passed: np.ndarray | None) -> np.ndarray:
         """Indices of the fragments that stay: the last passing fragment of each pixel
         (``passed`` None: every fragment passes)."""
+        known = getattr(self, "_sorted", None)
+        self._sorted = None
+        if passed is not None and known is not None and known[0] is p:
+            # _passes sorted the fragments of repeated pixels by pixel (stable: in draw order within
+            # one): of a pixel's passing fragments all but the last are overwritten; a fragment whose
+            # pixel is not repeated stays when it passes
+            _, order, ps = known
+            q = np.nonzero(passed[order])[0]
+            overwritten = np.zeros(len(q), bool)
+            overwritten[:-1] = ps[q[1:]] == ps[q[:-1]]
+            keep = passed.copy()
+            keep[order[q[overwritten]]] = False
+            return np.nonzero(keep)[0]
         w = np.arange(len(p)) if passed is None else np.nonzero(passed)[0]
         if len(w) == 0 or getattr(self, "_unique_p", None) is p:  # no pixel twice (seen by _passes)
             self._unique_p = None
