@@ -12,10 +12,13 @@ from types import ModuleType
 from typing import Any, Callable
 
 
-def planted_copy(module: ModuleType, name: str, old: str, new: str) -> Callable[..., Any]:
-    """``module.name`` compiled again from its source with ``old`` (which must occur exactly once)
-    replaced by ``new``, in the module's namespace."""
-    src = textwrap.dedent(inspect.getsource(getattr(module, name)))
+def planted_copy(owner: ModuleType | type, name: str, old: str, new: str) -> Callable[..., Any]:
+    """``owner.name`` (a module's function or a class's method) compiled again from its source
+    with ``old`` (which must occur exactly once) replaced by ``new``, in its module's namespace."""
+    function = getattr(owner, name)
+    module = inspect.getmodule(function)
+    assert module is not None
+    src = textwrap.dedent(inspect.getsource(function))
     assert src.count(old) == 1, f"{old!r} is not once in {module.__name__}.{name}"
     namespace = dict(vars(module))
     exec(compile(src.replace(old, new), module.__file__ or name, "exec"), namespace)

@@ -95,18 +95,24 @@ def _stream(rng, n_prims: int, w: int, h: int, fmt: str):
     return out
 
 
-@pytest.mark.parametrize("fmt", ["d24", "d32f"])
-@pytest.mark.parametrize("func", DEPTH_FUNCS)
-@pytest.mark.parametrize("seed", range(6))
-def test_write_batch_equals_write_per_primitive(func: str, fmt: str, seed: int):
+def _one_by_one_and_batched(func: str, fmt: str, seed: int) -> tuple[Framebuffer, Framebuffer]:
+    """30 random primitives on a 7 x 5 framebuffer written with write one at a time, and with one
+    write_batch call."""
     rng = np.random.default_rng(seed)
     w, h = 7, 5
     spec = FramebufferSpec(w, h, clear_depth=float(rng.choice([0.0, 0.5, 1.0])), depth_format=fmt)
     vp = ViewportRect(0, 0, w, h)
-    stream = _stream(rng, 30, w, h, fmt)
-    a, xs, ys, zs, cs, prim = written_one_by_one(spec, vp, True, func, stream)
+    a, xs, ys, zs, cs, prim = written_one_by_one(spec, vp, True, func, _stream(rng, 30, w, h, fmt))
     b = Framebuffer(spec, vp, "gl", True, func)
     b.write_batch(xs, ys, prim, lambda sel: zs if sel is None else zs[sel], lambda sel: cs[sel], dedupe=True)
+    return a, b
+
+
+@pytest.mark.parametrize("fmt", ["d24", "d32f"])
+@pytest.mark.parametrize("func", DEPTH_FUNCS)
+@pytest.mark.parametrize("seed", range(6))
+def test_write_batch_equals_write_per_primitive(func: str, fmt: str, seed: int):
+    a, b = _one_by_one_and_batched(func, fmt, seed)
     for img_a, img_b in zip(a.images(), b.images()):
         np.testing.assert_array_equal(img_a, img_b)
     assert a.counts == b.counts
@@ -253,3 +259,28 @@ def test_pixel_order_is_the_stable_argsort():
         np.testing.assert_array_equal(pixel_order(p, size), np.argsort(p, kind="stable"))
     big = np.array([3, 1, 3, 0])  # keys that would pass 2^62: the stable argsort itself
     np.testing.assert_array_equal(pixel_order(big, 1 << 61), [3, 1, 0, 2])
+
+
+def _write_batch_disagreements() -> int:
+    """Frames (of 6 seeds x every depth function x d24 / d32f) where write_batch and write one
+    primitive at a time differ."""
+    bad = 0
+    for fmt in ("d24", "d32f"):
+        for func in DEPTH_FUNCS:
+            for seed in range(6):
+                a, b = _one_by_one_and_batched(func, fmt, seed)
+                bad += not all(np.array_equal(x, y) for x, y in zip(a.images(), b.images()))
+    return bad
+
+
+def test_a_planted_last_passing_bug_is_caught(monkeypatch):
+    """Framebuffer._last_passing reads each pixel's last passing fragment from the depth test's
+    sorted order; keeping the first passing one instead (planted in a copy) is caught."""
+    from renderer import framebuffer
+    from tests.planted import planted_copy
+
+    assert _write_batch_disagreements() == 0
+    wrong = planted_copy(framebuffer.Framebuffer, "_last_passing", "overwritten[:-1] = ps[q[1:]] == ps[q[:-1]]",
+                         "overwritten[1:] = ps[q[1:]] == ps[q[:-1]]")
+    monkeypatch.setattr(framebuffer.Framebuffer, "_last_passing", wrong)
+    assert _write_batch_disagreements() > 0
