@@ -32,6 +32,7 @@ from .numbers import round_half_even
 from .scene import FramebufferSpec, ViewportRect
 
 D24_MAX = (1 << 24) - 1
+UNIQUE = "unique"  # Framebuffer._passes found no pixel twice
 # write_batch resolves large overlapping primitives one by one (renderer.visibility) instead of
 # by its scan of fragments sorted by pixel: identical frames, but measured slower on the bench
 # scenes (docs/performance.md), so off
@@ -200,13 +201,13 @@ class Framebuffer:
             return
         if self.depth_test:
             zq = np.asarray(depth_of(sel)) if quantized else self._quantize(np.asarray(depth_of(sel)))
-            passed = self._passes(p, zq)
+            passed, seen = self._passes(p, zq)
             n_pass = int(np.count_nonzero(passed))
             self.counts["depth_failed"] += len(p) - n_pass
         else:
-            passed = None
+            passed, seen = None, None
             n_pass = len(p)
-        w = self._last_passing(p, passed)
+        w = self._last_passing(p, passed, seen)
         every = len(w) == len(p)  # w is sorted and unique: then it is every fragment
         pix = p if every else p[w]
         if self.depth_test:
@@ -216,9 +217,7 @@ class Framebuffer:
             self.depth[pix] = zw
         if len(w):
             fw = (np.arange(n) if every else w) if sel is None else sel[w]
-            c = np.asarray(color_of(fw))
-            rgba = np.ascontiguousarray(c if quantized else quantize_color(c), dtype=np.uint8)
-            self.color.view(np.uint32).reshape(-1)[pix] = rgba.view(np.uint32).reshape(-1)  # one uint32 per RGBA8 pixel
+            self._store_colors(pix, color_of(fw), quantized)
             self.primitive[pix] = prim if (every and sel is None) else prim[fw]
         self.counts["written"] += n_pass
 
@@ -269,37 +268,39 @@ class Framebuffer:
             self.counts["depth_failed"] += len(p) - n_pass
         if len(w):
             fw = w if sel is None else sel[w]
-            c = np.asarray(color_of(fw))
-            rgba = np.ascontiguousarray(c if quantized else quantize_color(c), dtype=np.uint8)
             pix = p[w]
-            self.color.view(np.uint32).reshape(-1)[pix] = rgba.view(np.uint32).reshape(-1)  # one uint32 per RGBA8 pixel
+            self._store_colors(pix, color_of(fw), quantized)
             self.primitive[pix] = prim[fw]
         self.counts["written"] += n_pass
         return True
 
-    def _passes(self, p: np.ndarray, zq: np.ndarray) -> np.ndarray:
-        """(n,) bool: does each fragment (pixel ``p``, stored depth ``zq``, in order) pass the test?"""
+    def _store_colors(self, pix: np.ndarray, c: Any, quantized: bool) -> None:
+        """Colours ``c`` (RGBA8 already when ``quantized``) into the pixels ``pix``, one uint32 each."""
+        rgba = np.ascontiguousarray(np.asarray(c) if quantized else quantize_color(np.asarray(c)), dtype=np.uint8)
+        self.color.view(np.uint32).reshape(-1)[pix] = rgba.view(np.uint32).reshape(-1)
+
+    def _passes(self, p: np.ndarray, zq: np.ndarray) -> tuple[np.ndarray, Any]:
+        """(n,) bool: does each fragment (pixel ``p``, stored depth ``zq``, in order) pass the test?
+        And what the test learnt of the pixels, for :meth:`_last_passing`: ``UNIQUE`` (no pixel
+        twice), (order, pixels) (the fragments of repeated pixels sorted by pixel, stably), or None."""
         func, n = self.depth_func, len(p)
         if func == "always":
-            return np.ones(n, bool)
+            return np.ones(n, bool), None
         if func == "never":
-            return np.zeros(n, bool)
+            return np.zeros(n, bool), None
         b = self.depth[p]
         if func == "equal":  # the buffer does not change under EQUAL
-            return np.asarray(DEPTH_COMPARE[func](zq, b), dtype=bool)
+            return np.asarray(DEPTH_COMPARE[func](zq, b), dtype=bool), None
         multi = self._repeated(p)
         if not multi.any():  # every pixel once: the test against the buffer is all there is
-            self._unique_p = p
-            return np.asarray(DEPTH_COMPARE[func](zq, b), dtype=bool)
+            return np.asarray(DEPTH_COMPARE[func](zq, b), dtype=bool), UNIQUE
         passed = np.empty(n, bool)
         single = ~multi
         passed[single] = np.asarray(DEPTH_COMPARE[func](zq[single], b[single]), dtype=bool)
         m = np.nonzero(multi)[0]
-        if len(m) == 0:
-            return passed
         order = m[pixel_order(p[m], self.spec.width * self.spec.height)]
         ps, zs, bs = p[order], zq[order], b[order]
-        self._sorted = (p, order, ps)  # the repeated pixels' fragments by pixel, for _last_passing
+        seen = (order, ps)
         start = np.ones(len(ps), bool)
         start[1:] = ps[1:] != ps[:-1]
         if func == "notequal":  # M = the previous fragment's depth, the buffer's at a pixel's first
@@ -307,11 +308,11 @@ class Framebuffer:
             prev[1:] = zs[:-1]
             prev[start] = bs[start]
             passed[order] = np.asarray(zs != prev, dtype=bool)
-            return passed
+            return passed, seen
         keys = _order_keys(zs, bs)
         if keys is None:  # NaN or an unusual type: the scan itself, one fragment at a time
             passed[order] = _scan(zs, bs, start, DEPTH_COMPARE[func])
-            return passed
+            return passed, seen
         kz, kb = keys
         if func in ("greater", "gequal"):  # the running maximum as a running minimum of -key
             kz, kb = -kz, -kb
@@ -324,7 +325,7 @@ class Framebuffer:
         prev[start] = np.iinfo(np.int64).max
         m_before = np.minimum(prev, badj)
         passed[order] = (adj < m_before) if func in ("less", "greater") else (adj <= m_before)
-        return passed
+        return passed, seen
 
     def _repeated(self, p: np.ndarray) -> np.ndarray:
         """(n,) bool: does pixel p[k] occur more than once in ``p``?
@@ -357,16 +358,14 @@ class Framebuffer:
         scratch[p] = -1
         return out
 
-    def _last_passing(self, p: np.ndarray, passed: np.ndarray | None) -> np.ndarray:
+    def _last_passing(self, p: np.ndarray, passed: np.ndarray | None, seen: Any = None) -> np.ndarray:
         """Indices of the fragments that stay: the last passing fragment of each pixel
-        (``passed`` None: every fragment passes)."""
-        known = getattr(self, "_sorted", None)
-        self._sorted = None
-        if passed is not None and known is not None and known[0] is p:
+        (``passed`` None: every fragment passes; ``seen``: what :meth:`_passes` learnt of ``p``)."""
+        if passed is not None and seen is not None and seen is not UNIQUE:
             # _passes sorted the fragments of repeated pixels by pixel (stable: in draw order within
             # one): of a pixel's passing fragments all but the last are overwritten; a fragment whose
             # pixel is not repeated stays when it passes
-            _, order, ps = known
+            order, ps = seen
             q = np.nonzero(passed[order])[0]
             overwritten = np.zeros(len(q), bool)
             overwritten[:-1] = ps[q[1:]] == ps[q[:-1]]
@@ -374,8 +373,7 @@ class Framebuffer:
             keep[order[q[overwritten]]] = False
             return np.nonzero(keep)[0]
         w = np.arange(len(p)) if passed is None else np.nonzero(passed)[0]
-        if len(w) == 0 or getattr(self, "_unique_p", None) is p:  # no pixel twice (seen by _passes)
-            self._unique_p = None
+        if len(w) == 0 or seen is UNIQUE:  # no pixel twice
             return w
         pw = p if passed is None else p[w]
         multi = self._repeated(pw)
