@@ -424,8 +424,19 @@ MARKERS = {"float32": "o", "float64": "s", "exact": "D", "adaptive": "*"}
 
 
 def plot_tradeoff(doc: dict[str, Any], path: Path) -> None:
+    """Time against error (:func:`tradeoff_figure`) as a PNG."""
+    import matplotlib.pyplot as plt
+
+    fig = tradeoff_figure(doc)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def tradeoff_figure(doc: dict[str, Any]) -> Any:
     """Time against error: a point per scene and mode (colour = scene, marker = mode), and llvmpipe, the
-    GL reference, as a dashed vertical line at its median time per scene in the scene's colour."""
+    GL reference, as a dashed vertical line at its median time per scene in the scene's colour. The
+    legend stands right of the axes, so it covers no point (the slow, wrong corner is where the float32
+    points of big scenes land)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -433,7 +444,7 @@ def plot_tradeoff(doc: dict[str, Any], path: Path) -> None:
 
     from .report.templating import SERIES, human, log_axis_labels
 
-    fig, ax = plt.subplots(figsize=(7.5, 5), dpi=110)
+    fig, ax = plt.subplots(figsize=(10, 5), dpi=110)
     for i, rec in enumerate(doc["scenes"]):
         colour = SERIES[i % len(SERIES)]
         if rec.get("llvmpipe"):
@@ -452,8 +463,7 @@ def plot_tradeoff(doc: dict[str, Any], path: Path) -> None:
     handles += [Line2D([], [], color="w", markeredgecolor="k", marker=mk, linestyle="none", label=m)
                 for m, mk in MARKERS.items() if m in doc["meta"].get("modes", MARKERS)]
     if any(rec.get("llvmpipe") for rec in doc["scenes"]):
-        handles.append(Line2D([], [], color="k", linestyle="--", label="llvmpipe (GL reference): median time, "
-                              "per scene in its colour"))
+        handles.append(Line2D([], [], color="k", linestyle="--", label="llvmpipe (GL reference):\nmedian time, per scene\nin its colour"))
     ax.set_xscale("log")
     ax.set_yscale("log")
     log_axis_labels(ax.xaxis)
@@ -466,11 +476,10 @@ def plot_tradeoff(doc: dict[str, Any], path: Path) -> None:
     ax.set_xlabel("median wall time per frame (ms, log scale)")
     ax.set_ylabel("pixels differing from exact (colour, coverage, id or depth; log)")
     ax.set_title(f"speed against accuracy ({doc['meta']['profile']} profile)")
-    ax.legend(handles=handles, fontsize=7, ncol=2, loc="upper right")
+    ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     ax.grid(True, which="both", alpha=0.2)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
 
 
 def plot_scaling(doc: dict[str, Any], path: Path) -> None:

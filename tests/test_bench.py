@@ -112,3 +112,24 @@ def test_cli_rejects_unknown_scenes_and_modes():
     res = CliRunner().invoke(app, ["bench", "--scenes", "nope", "--modes", "float16", "--no-gl"])
     assert res.exit_code == 2
     assert "unknown scene 'nope'" in res.output and "unknown mode 'float16'" in res.output
+
+
+def test_the_tradeoff_legend_covers_no_point():
+    """The legend once sat in the upper right, over the slow and wrong points (float32 on the large
+    and clipping scenes: about 1e5 differing pixels at 100-150 ms). It now stands beside the axes."""
+    scenes = []
+    for i, name in enumerate(("bench-small", "bench-large", "bench-clipping")):
+        modes = {m: {"median_s": (0.002 + 0.07 * i) * (1 + k), "vs_exact": {"pixels": (10 ** (2 * i)) * (3 - k)}}
+                 for k, m in enumerate(("float32", "float64", "adaptive"))}
+        scenes.append({"scene": name, "llvmpipe": {"median_s": 0.001 + 0.005 * i}, "modes": modes})
+    doc = {"scenes": scenes, "meta": {"profile": "mesa", "modes": ["float32", "float64", "adaptive"]}}
+    fig = bench.tradeoff_figure(doc)
+    fig.canvas.draw()
+    (ax,) = fig.axes
+    box = ax.get_legend().get_window_extent(fig.canvas.get_renderer())
+    points = np.concatenate([ax.transData.transform(c.get_offsets()) for c in ax.collections])
+    assert len(points) == 9
+    inside = (points[:, 0] >= box.x0) & (points[:, 0] <= box.x1) & (points[:, 1] >= box.y0) & (points[:, 1] <= box.y1)
+    assert not inside.any(), points[inside]
+    # and the whole legend is on the canvas
+    assert box.x1 <= fig.bbox.x1 and box.y0 >= fig.bbox.y0
