@@ -160,9 +160,9 @@ def test_depth_fallbacks_by_the_plane_equal_exact():
 
 
 def test_rows_all_reads_four_bools_as_one_word():
-    """adaptive_triangles._rows_all (a (n, 4) bool array's rows, one uint32 each) is .all(axis=1),
+    """adaptive_raster._rows_all (a (n, 4) bool array's rows, one uint32 each) is .all(axis=1),
     also for a non-contiguous array (the fallback)."""
-    from renderer.paths.adaptive_triangles import _rows_all
+    from renderer.paths.adaptive_raster import _rows_all
 
     rng = np.random.default_rng(5)
     b = rng.random((4000, 4)) < 0.8

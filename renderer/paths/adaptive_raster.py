@@ -1,0 +1,338 @@
+"""The ``adaptive`` precision's rasterization of the float class (``renderer.paths.adaptive``):
+the batched rasterizer (``renderer.stages.rasterize_triangles_batch``) run in float64 on the
+midpoints of the window-coordinate balls that :mod:`renderer.paths.adaptive_triangles` made,
+with every decision certified by a bound valid over the triangle's pixel range
+(:func:`_static_bounds`) and redone exactly where the bound cannot settle it: the coverage edge
+tests, the stored depth and the RGBA8 colour. Also the set-up checks that send a primitive to
+the exact class (:func:`certify_setup`)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..batching import primitive_chunks, primitive_weights, run_chunks
+from ..framebuffer import quantize_color, quantize_depth
+from ..stages import rasterize_triangles_batch as batch
+from ..stages.rasterize_triangles import edge_owned
+from . import batched
+from .balls import (EXACT, F64, U, b_mul, b_sub, certain_depth, certain_round, certain_sign, inflate,
+                    quantize_exact)
+
+if TYPE_CHECKING:
+    from .adaptive_triangles import AdaptiveTriangles
+
+
+
+def certify_setup(XV: np.ndarray, XR: np.ndarray, opts: Any) -> np.ndarray:
+    """(S,) bool: can the set-up decisions of each sub-triangle be certified? Radii well below a
+    pixel (so the pixel range computed from the midpoints holds every exactly covered pixel), a
+    nonzero unsnapped area (the barycentrics' denominator, and without snapping the orientation),
+    and with snapping the rounding of every coordinate. (Edge ownership matters only at a pixel
+    centre exactly on an edge, which only the exact fallback can see: it takes the exact
+    ownership there.)"""
+    with np.errstate(all="ignore"):
+        ok = np.asarray((XR[:, :, :2] < 0.25).all(axis=(1, 2)), bool) & np.isfinite(XV).all(axis=(1, 2))
+        x, rx, y, ry = XV[:, :, 0], XR[:, :, 0], XV[:, :, 1], XR[:, :, 1]
+        a2, ra2 = _area(x, rx, y, ry)
+        ok &= np.abs(a2) > 2 * ra2
+        if opts.subpixel_bits > 0:
+            sc = float(1 << opts.subpixel_bits)
+            for v, r in ((x, rx), (y, ry)):
+                t, rt = b_sub(v, r, 0.5, 0.0)
+                ok &= certain_round(t * sc, rt * sc).all(axis=1)
+    return ok
+
+
+def _area(x: np.ndarray, rx: np.ndarray, y: np.ndarray, ry: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(x1 - x0)(y2 - y0) - (y1 - y0)(x2 - x0) as a ball (the rasterizer's signed_area2)."""
+    ax, rax = b_sub(x[:, 1], rx[:, 1], x[:, 0], rx[:, 0])
+    by, rby = b_sub(y[:, 2], ry[:, 2], y[:, 0], ry[:, 0])
+    ay, ray = b_sub(y[:, 1], ry[:, 1], y[:, 0], ry[:, 0])
+    bx, rbx = b_sub(x[:, 2], rx[:, 2], x[:, 0], rx[:, 0])
+    p, rp = b_mul(ax, rax, by, rby)
+    q, rq = b_mul(ay, ray, bx, rbx)
+    return b_sub(p, rp, q, rq)
+
+
+class FloatRaster:
+    """The float class of a run: the batched rasterizer in float64 with certified decisions."""
+
+    def __init__(self, owner: AdaptiveTriangles, XV: np.ndarray, XR: np.ndarray, IV: np.ndarray, IR: np.ndarray,
+                 CV: np.ndarray, CR: np.ndarray, rank: np.ndarray, fan: np.ndarray, r0: int,
+                 flat: np.ndarray | None) -> None:
+        self.o = owner
+        self.XV, self.XR, self.IV, self.IR, self.CV, self.CR = XV, XR, IV, IR, CV, CR
+        self.rank, self.fan, self.r0, self.flat = rank, fan, r0, flat
+        self.opts = owner.opts
+        self.stats = owner.stats
+        self.fb = owner.ctx.fb
+        self._exact: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._flat_q: np.ndarray | None = None
+
+    def run(self) -> np.ndarray:
+        """Rasterize and write the run's primitives, in chunks (renderer.batching); a primitive whose
+        spans cannot be found (an edge of unknown direction) goes to the exact class alone."""
+        n_prims = int(self.rank.max()) + 1
+        counts = np.zeros(n_prims, np.int64)
+        limits = self.o.ctx.limits
+        pw, starts = primitive_weights(self.XV[:, :, :2], self.rank, n_prims, self.o.ctx.bounds)
+
+        def chunk(a: int, z: int) -> list[int]:
+            return self._chunk(int(starts[a]), int(starts[z]), counts)
+
+        def exact(r: int) -> None:
+            self.o._raster_exact([self.r0 + r], self.counts_global)
+
+        run_chunks(primitive_chunks(pw, limits.triangle_weight), set(), chunk, exact)
+        return counts
+
+    # exact data of one sub-triangle (in the Setup's vertex order) ---------------------------------
+
+    def exact_sub(self, i: int, perm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if i not in self._exact:
+            r = self.rank[i] + self.r0
+            k = int(self.o.item_k[r])
+            window, inv_w, attrs = self.o.prim_exact(k)[2]
+            j = self.fan[i]
+            sel = np.array([0, j + 1, j + 2])[perm]
+            self._exact[i] = (window[sel], inv_w[sel], attrs[sel])
+        return self._exact[i]
+
+    def _chunk(self, i0: int, i1: int, counts: np.ndarray) -> list[int]:
+        """Sub-triangles i0..i1 (whole primitives); returns [r] when primitive r (the first such)
+        has a row whose spans cannot be found, having written nothing."""
+        opts, fb = self.opts, self.fb
+        s = batch.setup(self.XV[i0:i1], self.IV[i0:i1], self.CV[i0:i1], opts, F64, self.o.ctx.bounds)
+        if not len(s.tri):
+            return []
+        sub = s.tri + i0  # Setup triangle -> sub-triangle index
+        perm = s.perm
+        XR = np.take_along_axis(self.XR[sub], perm[:, :, None], 1)
+        IR = np.take_along_axis(self.IR[sub], perm, 1)
+        CR = np.take_along_axis(self.CR[sub], perm[:, :, None], 1)
+        bounds = _static_bounds(s, XR, IR, CR, opts)
+        unsnapped = opts.subpixel_bits == 0
+
+        def certify(k: int, tri: np.ndarray, y: np.ndarray, x: np.ndarray, e: np.ndarray) -> np.ndarray:
+            self.stats["adaptive_edge_tests"] += len(e)
+            if not unsnapped:  # fixed point: exact int64 already
+                return np.asarray(e > 0, bool) | (np.asarray(e == 0, bool) & s.owned[tri, k])
+            rE = bounds["rE"][tri, k]
+            sure = np.asarray(np.abs(e) > rE, bool)
+            out = np.asarray(e > 0, bool)
+            for q in np.nonzero(~sure)[0]:
+                self.stats["adaptive_exact_edge_tests"] += 1
+                t = int(tri[q])
+                xyz, _, _ = self.exact_sub(int(sub[t]), perm[t])
+                a, b = xyz[k, :2], xyz[(k + 1) % 3, :2]
+                px, py = EXACT.scalar(int(x[q])) + EXACT.scalar(0.5), EXACT.scalar(int(y[q])) + EXACT.scalar(0.5)
+                ev = (b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0])
+                out[q] = ev > 0 or (ev == 0 and edge_owned(b[0] - a[0], b[1] - a[1], opts.tie_rule))
+            return out
+
+        if unsnapped:
+            rows = batch.spans(s, opts, F64, certify=certify, both_ends=~certain_sign(s.dY, bounds["rdY"]))
+        else:  # fixed point: the edge functions are exact int64
+            rows = batch.spans(s, opts, F64)
+        if len(rows.failed):  # an edge with an unknown direction changes its decision along a row
+            return [int(np.unique(self.rank[sub[rows.failed]])[0])]
+        rank = self.rank[sub]
+        for frags, prim, dedupe in batched.row_groups(self.o.ctx, s, rows, rank, F64, counts, bounds["RZ"]):
+            shader = batch.Shader(s, rows, frags, F64, None)
+            fb.write_batch(frags.x, frags.y, prim + self.o.first_id + self.r0,
+                           lambda sel, sh=shader, f=frags: self._depth(s, sh, f, sel, bounds, sub, perm),
+                           lambda sel, sh=shader, f=frags: self._color(s, sh, f, sel, bounds, sub, perm),
+                           dedupe=dedupe, inside=True, quantized=True)
+        return []
+
+    # certified quantization ------------------------------------------------------------------------
+
+    def _exact_lam(self, t: int, sub: np.ndarray, perm: np.ndarray, x: int, y: int) -> tuple[Any, Any, Any, Any]:
+        xyz, iw, cols = self.exact_sub(int(sub[t]), perm[t])
+        cx, cy = EXACT.scalar(x) + EXACT.scalar(0.5), EXACT.scalar(y) + EXACT.scalar(0.5)
+        w = xyz[:, :2]
+        a2 = (w[1, 0] - w[0, 0]) * (w[2, 1] - w[0, 1]) - (w[1, 1] - w[0, 1]) * (w[2, 0] - w[0, 0])
+        lam = []
+        for i in range(3):
+            a, b = w[(i + 1) % 3], w[(i + 2) % 3]
+            lam.append(((b[0] - a[0]) * (cy - a[1]) - (b[1] - a[1]) * (cx - a[0])) / a2)
+        return lam, xyz, iw, cols
+
+    def _depth(self, s: Any, sh: Any, f: Any, sel: Any, bounds: dict, sub: np.ndarray, perm: np.ndarray) -> np.ndarray:
+        z = sh.z(sel)
+        t = f.tri if sel is None else f.tri[sel]
+        rz = bounds["RZ"][t]
+        fmt = self.o.scene.framebuffer.depth_format
+        self.stats["adaptive_depths"] += len(z)
+        out, sure = certain_depth(z, rz, fmt)
+        for q in np.nonzero(~sure)[0]:
+            self.stats["adaptive_exact_depths"] += 1
+            fi = int(q) if sel is None else int(sel[q])
+            t_i, x, y = int(f.tri[fi]), int(f.x[fi]), int(f.y[fi])
+            ze = None
+            if np.isfinite(rz[q]):  # a finite bound certifies the exact area non-zero (_static_bounds)
+                ze = self.o.plane_depth(int(self.o.item_k[self.rank[sub[t_i]] + self.r0]), x, y)
+            if ze is not None:
+                self.stats["adaptive_plane_depths"] += 1
+            else:
+                lam, xyz, _, _ = self._exact_lam(t_i, sub, perm, x, y)
+                ze = lam[0] * xyz[0, 2] + lam[1] * xyz[1, 2] + lam[2] * xyz[2, 2]
+            out[q] = quantize_depth(np.array([ze], dtype=object), fmt)[0]
+        return out
+
+    def _color(self, s: Any, sh: Any, f: Any, sel: np.ndarray, bounds: dict, sub: np.ndarray,
+               perm: np.ndarray) -> np.ndarray:
+        t = f.tri[sel]
+        self.stats["adaptive_colors"] += len(sel)
+        if self.flat is not None:  # the provoking vertex's colour: a float, quantized exactly
+            if self._flat_q is None:
+                self._flat_q = quantize_exact(self.flat, np.ones(self.flat.shape, bool))
+            return self._flat_q[self.rank[sub[t]]]
+        c = sh.color(sel)
+        with np.errstate(all="ignore"):
+            tt = np.clip(c, 0.0, 1.0) * 255
+            # first bound: the triangle's static bound (valid over its whole pixel range)
+            rc = np.take(bounds["RC"], t)
+            sure_ch = certain_round(tt, inflate((rc * 255)[:, None] + U * tt))
+            out = np.rint(np.where(np.isfinite(tt), tt, 0)).astype(np.int64).astype(np.uint8)
+            # a channel equal at the three vertices is that value exactly, wherever sum q_i != 0
+            # (certain when the static bound exists: it needs the denominator's lower bound > 0)
+            cm, cq = np.take(bounds["const"], t, axis=0), np.take(bounds["const_q"], t, axis=0)  # (rows: take)
+            use = cm & np.isfinite(rc)[:, None]
+            if use.any():
+                out = np.where(use, cq, out)
+                sure_ch |= use
+            sure = _rows_all(sure_ch)
+        todo = np.nonzero(~sure)[0]
+        if len(todo):  # second bound: from this fragment's own denominator
+            tq = t[todo]
+            lam = sh.lam(sel[todo])
+            iw = s.inv_w[tq]
+            RQ, RN = bounds["RQ"][tq], bounds["RN"][tq]
+            q = [lam[i] * iw[:, i] for i in range(3)]
+            D = q[0] + q[1] + q[2]
+            RD = inflate(RQ.sum(axis=1) + 3 * U * (np.abs(q[0]) + np.abs(q[1]) + np.abs(q[2])))
+            ct = c[todo]
+            with np.errstate(all="ignore"):
+                den = (np.abs(D) - RD) * (1 - 2.0 ** -40)
+                rc2 = inflate((RN + (np.abs(ct) + 2.0) * RD[:, None]) / np.where(den > 0, den, np.nan)[:, None]
+                         + U * np.abs(ct))
+                sure2 = (certain_round(tt[todo], inflate(rc2 * 255 + U * tt[todo])) & (rc2 < 1)).all(axis=1) & (den > 0)
+            sure[todo] = sure2
+        for qi in np.nonzero(~sure)[0]:
+            self.stats["adaptive_exact_colors"] += 1
+            fi = int(sel[qi])
+            lam_e, xyz, iwe, cols = self._exact_lam(int(f.tri[fi]), sub, perm, int(f.x[fi]), int(f.y[fi]))
+            qe = [lam_e[i] * iwe[i] for i in range(3)]
+            ce = (qe[0] * cols[0] + qe[1] * cols[1] + qe[2] * cols[2]) / (qe[0] + qe[1] + qe[2])
+            out[qi] = quantize_color(np.asarray(ce, dtype=object)[None])[0]
+        return out
+
+
+# One piece (over 80 lines): the bounds are one forward-error derivation, term by term in the order
+# of the batched shader's operations; split, the terms would lose the derivation they follow.
+def _static_bounds(s: Any, XR: np.ndarray, IR: np.ndarray, CR: np.ndarray, opts: Any) -> dict[str, np.ndarray]:
+    """Per Setup triangle, bounds valid at every pixel centre of its pixel range:
+
+    rE (T, 3)  |E_float - E_exact| of each coverage edge function (unsnapped coordinates)
+    RZ (T,)    |z_float - z_exact|
+    RQ (T, 3)  |q_i float - q_i exact|, q_i = lambda_i / w_i
+    RN (T, 4)  |N float - N exact|, N = sum_i q_i c_i per channel
+
+    The barycentric lambda_i = E'_i / a2 are affine in the pixel centre, so their largest
+    magnitude over the pixel range is at a corner of it (Lmax, padded by 1)."""
+    xyz = s.xyz
+    T = len(xyz)
+    x0, x1 = s.x0.astype(np.float64) + 0.5, s.x1.astype(np.float64) + 0.5
+    y0, y1 = s.y0.astype(np.float64) + 0.5, s.y1.astype(np.float64) + 0.5
+    out: dict[str, np.ndarray] = {}
+    c4 = 4 * U
+    with np.errstate(all="ignore"):
+        if opts.subpixel_bits == 0:
+            # the edge A -> B (lexicographic, as evaluated): A's radius from its vertex
+            rE = np.zeros((T, 3))
+            rdY_all = np.zeros((T, 3))
+            for k in range(3):
+                a_is_k = ~s.neg[:, k]
+                ia = np.where(a_is_k, k, (k + 1) % 3)
+                ib = np.where(a_is_k, (k + 1) % 3, k)
+                rax = XR[np.arange(T), ia, 0]
+                ray = XR[np.arange(T), ia, 1]
+                rbx = XR[np.arange(T), ib, 0]
+                rby = XR[np.arange(T), ib, 1]
+                dX, dY = np.abs(s.dX[:, k]), np.abs(s.dY[:, k])
+                rdX = inflate(rax + rbx + U * dX)
+                rdY = inflate(ray + rby + U * dY)
+                rdY_all[:, k] = rdY
+                My = np.maximum(np.abs(y0 - s.A1[:, k]), np.abs(y1 - s.A1[:, k])) * (1 + c4)
+                Mx = np.maximum(np.abs(x0 - s.A0[:, k]), np.abs(x1 - s.A0[:, k])) * (1 + c4)
+                rE[:, k] = inflate(dX * (ray + 2 * c4 * My) + rdX * (My * (1 + c4) + ray)
+                              + dY * (rax + 2 * c4 * Mx) + rdY * (Mx * (1 + c4) + rax))
+            out["rE"] = rE
+            out["rdY"] = rdY_all
+        # barycentrics: lambda_i = E'_i / a2 with (a, b) = vertices (i+1, i+2)
+        a2 = np.abs(s.a2)
+        w = xyz[:, :, :2]
+        wx, wy = w[:, :, 0], w[:, :, 1]
+        rx, ry = XR[:, :, 0], XR[:, :, 1]
+        _, ra2 = _area(wx, rx, wy, ry)
+        RL = np.zeros((T, 3))
+        Lmax = np.zeros((T, 3))
+        corners = [(x0, y0), (x0, y1), (x1, y0), (x1, y1)]
+        lam_all = np.zeros((T, 4, 3))
+        for i in range(3):
+            ia, ib = (i + 1) % 3, (i + 2) % 3
+            bx, by = s.BX[:, i], s.BY[:, i]
+            ax, ay = s.AX[:, i], s.AY[:, i]
+            lam_c = np.stack([(bx * (cy - ay) - by * (cx - ax)) / s.a2 for cx, cy in corners], axis=1)
+            lam_all[:, :, i] = lam_c
+            Lmax[:, i] = np.abs(lam_c).max(axis=1) + 1.0
+            rbx_ = inflate(rx[:, ia] + rx[:, ib] + U * np.abs(bx))
+            rby_ = inflate(ry[:, ia] + ry[:, ib] + U * np.abs(by))
+            My = np.maximum(np.abs(y0 - ay), np.abs(y1 - ay)) * (1 + c4)
+            Mx = np.maximum(np.abs(x0 - ax), np.abs(x1 - ax)) * (1 + c4)
+            RE = inflate(np.abs(bx) * (ry[:, ia] + 2 * c4 * My) + rbx_ * (My * (1 + c4) + ry[:, ia])
+                    + np.abs(by) * (rx[:, ia] + 2 * c4 * Mx) + rby_ * (Mx * (1 + c4) + rx[:, ia]))
+            RL[:, i] = inflate((RE + Lmax[:, i] * ra2) / (a2 * (1 - 2.0 ** -40)) + 2 * U * Lmax[:, i])
+        bad = ~(RL < 0.5).all(axis=1) | ~(a2 > 2 * ra2)
+        RL[bad] = np.inf
+        z = np.abs(xyz[:, :, 2])
+        rz = XR[:, :, 2]
+        out["RZ"] = inflate((RL * z + Lmax * rz + RL * rz).sum(axis=1) + 4 * U * (Lmax * (z + rz)).sum(axis=1))
+        iw = np.abs(s.inv_w)
+        RQ = inflate(RL * iw + Lmax * IR + RL * IR + U * Lmax * (iw + IR))
+        out["RQ"] = RQ
+        Q = Lmax * (iw + IR) + RL
+        cv = np.abs(s.colors)
+        RN = inflate((RQ[:, :, None] * cv + Q[:, :, None] * CR + RQ[:, :, None] * CR).sum(axis=1)
+                + 4 * U * (Q[:, :, None] * (cv + CR)).sum(axis=1))
+        out["RN"] = RN
+        # a static colour bound: D = sum_i lambda_i / w_i and N = sum_i lambda_i c_i / w_i are
+        # affine in the pixel centre, so over the pixel range D is smallest and |N| largest at
+        # a corner; with D >= Dlow > 0 there, |c| <= Cmax = Nmax / Dlow and
+        # |c_float - c_exact| <= (RN + Cmax RD) / (Dlow - RD) + u Cmax
+        iwv = s.inv_w
+        Dc = (lam_all * iwv[:, None, :]).sum(axis=2)  # (T, 4 corners)
+        Nc = np.einsum("tki,tic->tkc", lam_all * iwv[:, None, :], s.colors)  # (T, 4, 4)
+        RD = inflate(RQ.sum(axis=1) + 3 * U * (Q * (iw + IR)).sum(axis=1) + 3 * U * np.abs(Dc).max(axis=1))
+        Dlow = (Dc.min(axis=1) - 2 * RD) * (1 - 2.0 ** -40)
+        Nmax = np.abs(Nc).max(axis=1) * (1 + 8 * U) + RN  # (T, 4)
+        Cmax = Nmax / np.where(Dlow > 0, Dlow, np.nan)[:, None]
+        RC = inflate(((RN + Cmax * RD[:, None]) / np.where(Dlow > 0, Dlow, np.nan)[:, None] + 2 * U * Cmax).max(axis=1))
+        out["RC"] = np.where(np.isfinite(RC) & (Dlow > 0), RC, np.inf)
+    # channels equal (and exact: no radius) at the three vertices, and their exact RGBA8 value
+    const = (s.colors[:, 0] == s.colors[:, 1]) & (s.colors[:, 1] == s.colors[:, 2]) & (CR == 0).all(axis=1)
+    out["const"] = const
+    out["const_q"] = quantize_exact(s.colors[:, 0], const)
+    return out
+
+
+def _rows_all(b: np.ndarray) -> np.ndarray:
+    """``b.all(axis=1)`` for a C-contiguous (n, 4) bool array: its four bytes (each 0 or 1) read as
+    one uint32 are 0x01010101 exactly when all are 1 (any byte order); a reduction over an axis
+    of 4 costs several times more."""
+    if b.ndim == 2 and b.shape[1] == 4 and b.dtype == bool and b.flags.c_contiguous:
+        return b.view(np.uint32)[:, 0] == 0x01010101
+    return b.all(axis=1)
