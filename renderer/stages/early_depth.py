@@ -81,29 +81,28 @@ def stored_range(s: Setup, rows: Rows, r: np.ndarray, prec: Precision, fb: Frame
     rt = rows.tri[r]
     half = prec.scalar(0.5)
     cy = prec.array(rows.y[r]) + half
-    a2 = s.a2[rt]
     ok = ~s.degenerate[rt]
-    a2 = np.where(ok, a2, prec.scalar(1))
-    zv = s.xyz[rt, :, 2]
-    U = [s.BX[rt, i] * (cy - s.AY[rt, i]) for i in range(3)]  # Shader's row terms, the same operations
+    # the Shader's operands per row, (3, n) each: BX_i, BY_i, AX_i, AY_i, and a2 (1 where degenerate)
+    terms = np.take(s.row_terms(), rt, axis=1)
+    BX, BY, AX, a2, AY = terms[0:3], terms[3:6], terms[6:9], terms[9], terms[10:13]
+    zv = np.take(s.xyz[:, :, 2].T, rt, axis=1)  # (3, n) vertex depths
+    U = BX * (cy - AY)  # Shader's row terms, the same operations
     ends = (prec.array(rows.xl[r]) + half, prec.array(rows.xr[r]) + half)
-    lam = [[(U[i] - s.BY[rt, i] * (cx - s.AX[rt, i])) / a2 for i in range(3)] for cx in ends]
-    z_end = [l[0] * zv[:, 0] + l[1] * zv[:, 1] + l[2] * zv[:, 2] for l in lam]
+    lam = [(U - BY * (cx - AX)) / a2 for cx in ends]
+    z_end = [l[0] * zv[0] + l[1] * zv[1] + l[2] * zv[2] for l in lam]
     g3 = _gamma(3, dt)
     with np.errstate(invalid="ignore", over="ignore"):
-        f = [np.abs(np.asarray(v, np.float64)) for v in U]
-        by = [np.abs(np.asarray(s.BY[rt, i], np.float64)) for i in range(3)]
-        ax = [np.asarray(s.AX[rt, i], np.float64) for i in range(3)]
+        f = np.abs(np.asarray(U, np.float64))
+        by = np.abs(np.asarray(BY, np.float64))
+        ax = np.asarray(AX, np.float64)
         cxs = [np.asarray(c, np.float64) for c in ends]
         aa = np.abs(np.asarray(a2, np.float64))
         az = np.abs(np.asarray(zv, np.float64))
-        err = np.zeros(len(r))
-        for i in range(3):
-            reach = np.maximum(np.abs(cxs[0] - ax[i]), np.abs(cxs[1] - ax[i]))
-            e_i = g3 * (f[i] + 2 * by[i] * reach) / aa
-            l_max = np.maximum(np.abs(np.asarray(lam[0][i], np.float64)),
-                               np.abs(np.asarray(lam[1][i], np.float64))) + 2 * e_i
-            err += az[:, i] * e_i + g3 * az[:, i] * l_max
+        reach = np.maximum(np.abs(cxs[0] - ax), np.abs(cxs[1] - ax))
+        e = g3 * (f + 2 * by * reach) / aa
+        l_max = np.maximum(np.abs(np.asarray(lam[0], np.float64)), np.abs(np.asarray(lam[1], np.float64))) + 2 * e
+        t = az * e + g3 * az * l_max
+        err = t[0] + t[1] + t[2]
         slack = 2 * (2 * err) + np.finfo(np.float64).tiny
         z0, z1 = (np.asarray(v, np.float64) for v in z_end)
         lo, hi = np.minimum(z0, z1), np.maximum(z0, z1)
