@@ -91,6 +91,7 @@ class Setup:
     perm: np.ndarray = None  # type: ignore[assignment]  # (T, 3) the vertex order applied (counter-clockwise)
     _ones: list[bool] | None = field(default=None, init=False, repr=False, compare=False)  # ones_channels()
     _rows: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)  # row_terms()
+    _colors: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)  # color_terms()
 
     def row_terms(self) -> np.ndarray:
         """(13, T) contiguous: BX_i, BY_i, AX_i (i = 0..2), a2 (1 where degenerate), AY_i -- the
@@ -101,6 +102,13 @@ class Setup:
                 a2 = np.where(self.degenerate, a2.dtype.type(1) if a2.dtype != object else 1, a2)
             self._rows = np.concatenate([self.BX.T, self.BY.T, self.AX.T, a2[None, :], self.AY.T])
         return self._rows
+
+    def color_terms(self) -> np.ndarray:
+        """(15, T) contiguous: 1/w_i (i = 0..2), then the colour of vertex v, channel ch at row
+        3 + 4 v + ch -- the Shader's colour operands, stacked once per Setup (one gather per group)."""
+        if self._colors is None:
+            self._colors = np.concatenate([self.inv_w.T, self.colors.reshape(len(self.colors), 12).T])
+        return self._colors
 
     def ones_channels(self) -> list[bool]:
         """Per colour channel: is every vertex value 1 (alpha, mostly)? Asked once per Setup."""
@@ -520,8 +528,6 @@ class Shader:
         t = self.frags.tri if every else _take(self.frags.tri, sel)
         if self.flat is not None:
             return self.flat[_take(self.s.tri, t)]
-        iw = self.s.inv_w
-        c = self.s.colors
         f = self.frags
         if f.per_row is not None and 2 * len(sel) >= len(f):
             # most fragments: the per-triangle values spread per row (np.repeat), every fragment
@@ -534,8 +540,9 @@ class Shader:
             lam = self.lam(None if every else sel)
             rt, pick = t, None
             spread = _same
+        ct = np.take(self.s.color_terms(), rt, axis=1)  # 1/w_i and the vertex colours of each row (or fragment)
         # one channel at a time: its arrays stay in the cache (a (12, m) stack of them measured slower)
-        q = [lam[i] * spread(iw[rt, i]) for i in range(3)]
+        q = [lam[i] * spread(ct[i]) for i in range(3)]
         denom = q[0] + q[1] + q[2]
         out = np.empty((len(q[0]), 4), dtype=q[0].dtype)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -543,8 +550,8 @@ class Shader:
                 if self._ones[ch]:  # 1 q0 + 1 q1 + 1 q2 is the denominator itself, bit for bit
                     out[:, ch] = denom / denom
                     continue
-                out[:, ch] = (q[0] * spread(c[rt, 0, ch]) + q[1] * spread(c[rt, 1, ch])
-                              + q[2] * spread(c[rt, 2, ch])) / denom
+                out[:, ch] = (q[0] * spread(ct[3 + ch]) + q[1] * spread(ct[7 + ch])
+                              + q[2] * spread(ct[11 + ch])) / denom
         return out if pick is None else np.take(out, pick, axis=0)  # (a row gather: np.take is 6x out[pick])
 
 
