@@ -59,7 +59,7 @@ def counts(scene) -> tuple[int, int]:
 
 class Floor:
     """The per-fragment arithmetic of ``shaded`` fragments and the colour of ``written`` ones,
-    on a ``width`` x ``height`` buffer, in chunks of ``chunk`` fragments."""
+    on a buffer of ``pixels`` pixels, in chunks of ``chunk`` fragments."""
 
     def __init__(self, shaded: int, written: int, pixels: int, chunk: int, seed: int = 1) -> None:
         rng = np.random.default_rng(seed)
@@ -103,13 +103,10 @@ class Floor:
             self._chunk(n, int(round(n * share)))
 
 
-def _best(fn, repeat: int) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
+def _seconds(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
 
 
 def main() -> None:
@@ -138,8 +135,8 @@ def main() -> None:
             render(scene, opts)
             t_floor = t_render = t_gl = float("inf")
             for _ in range(args.repeat):  # alternating, so a drift of the machine's speed hits all three
-                t_floor = min(t_floor, _best(floor.run, 1))
-                t_render = min(t_render, _best(lambda: render(scene, opts), 1))
+                t_floor = min(t_floor, _seconds(floor.run))
+                t_render = min(t_render, _seconds(lambda: render(scene, opts)))
                 if gl is not None:
                     t_gl = min(t_gl, gl.render(scene)[1]["total"])
             ratio = f"{t_floor / t_gl:15.2f}" if gl is not None else f"{'-':>15}"

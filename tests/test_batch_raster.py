@@ -284,3 +284,20 @@ def test_a_planted_last_passing_bug_is_caught(monkeypatch):
                          "overwritten[1:] = ps[q[1:]] == ps[q[:-1]]")
     monkeypatch.setattr(framebuffer.Framebuffer, "_last_passing", wrong)
     assert _write_batch_disagreements() > 0
+
+
+@pytest.mark.parametrize("old, new", [("spread(ct[7 + ch])", "spread(ct[11 + ch])"),  # two vertices' colours swapped
+                                      ("spread(ct[i])", "spread(ct[(i + 1) % 3])")])  # 1/w of the wrong vertex
+def test_a_planted_colour_terms_bug_is_caught(monkeypatch, old: str, new: str):
+    """Shader.color reads 1/w and the vertex colours from rows of Setup.color_terms(); a wrong row
+    gives colours unlike the one-primitive path's."""
+    from conformance.bench_scenes import random_triangles_scene
+    from renderer.stages import rasterize_triangles_batch as tb
+    from tests.planted import planted_copy
+
+    scene = random_triangles_scene(n=40, size=48, seed=2)
+    opts = make_options("mesa", precision="float64")
+    ref = render(scene, opts, batch=False)
+    assert_same_frame(ref, render(scene, opts, batch=True))
+    monkeypatch.setattr(tb.Shader, "color", planted_copy(tb.Shader, "color", old, new))
+    assert (render(scene, opts, batch=True).color != ref.color).any()

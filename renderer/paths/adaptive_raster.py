@@ -24,7 +24,6 @@ if TYPE_CHECKING:
     from .adaptive_triangles import AdaptiveTriangles
 
 
-
 def certify_setup(XV: np.ndarray, XR: np.ndarray, opts: Any) -> np.ndarray:
     """(S,) bool: can the set-up decisions of each sub-triangle be certified? Radii well below a
     pixel (so the pixel range computed from the midpoints holds every exactly covered pixel), a

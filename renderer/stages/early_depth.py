@@ -75,7 +75,7 @@ def stored_range(s: Setup, rows: Rows, r: np.ndarray, prec: Precision, fb: Frame
 
     ``widen`` (per Setup triangle): a bound on |z_float - z_stored_from| for the adaptive
     precision, which stores the exact depth within that distance of the float one
-    (``paths.adaptive_triangles``, bound ``RZ``); the range is widened by it and by 1e-12 more,
+    (``paths.adaptive_raster``, bound ``RZ``); the range is widened by it and by 1e-12 more,
     which covers the float rounding of the stored value's scaling against the exact one."""
     dt = prec.dtype
     rt = rows.tri[r]
