@@ -54,8 +54,21 @@ def _clamp01(v: np.ndarray) -> np.ndarray:
 
 
 def quantize_color(c: np.ndarray) -> np.ndarray:
-    """(M, 4) colours of any precision -> uint8, round-half-even(clamp(c) * 255)."""
-    return round_half_even(_clamp01(np.asarray(c)) * 255).astype(np.uint8)
+    """(M, 4) colours of any precision -> uint8, round-half-even(clamp(c) * 255).
+
+    A NaN channel (0/0 in a degenerate perspective division) is stored as 0. Floats take the
+    same operations in place (clamp, times 255, rint), then go to uint8 directly: every value is
+    then an integer in [0, 255], so the cast is exact, and a NaN, for which C's conversion is
+    undefined, is set to 0 first, the byte the int64 route gave on x86-64."""
+    c = np.asarray(c)
+    if c.dtype.kind != "f":
+        return round_half_even(_clamp01(c) * 255).astype(np.uint8)
+    t = np.clip(c, 0, 1)
+    t *= 255
+    np.rint(t, out=t)
+    if np.isnan(t.sum()):  # after the clamp only a NaN makes the sum non-finite
+        t[np.isnan(t)] = 0
+    return t.astype(np.uint8)
 
 
 def quantize_depth(z: np.ndarray, depth_format: str) -> np.ndarray:
@@ -88,7 +101,10 @@ class Framebuffer:
         self.depth_test, self.depth_func, self.depth_quantize = depth_test, depth_func, depth_quantize
         w, h = spec.width, spec.height
         self.color = np.empty((h * w, 4), dtype=np.uint8)
-        self.color[:] = quantize_color(np.array([spec.clear_color], dtype=np.float64))[0]
+        # glClear: every pixel the quantized clear colour, filled as one uint32 per pixel (the same
+        # bytes as a broadcast of the (4,) uint8 value, which measured 50x slower: 2.9 ms at 512x512)
+        clear_rgba = np.ascontiguousarray(quantize_color(np.array([spec.clear_color], dtype=np.float64))[0])
+        self.color.view(np.uint32).reshape(-1).fill(clear_rgba.view(np.uint32)[0])
         self.primitive = np.full(h * w, -1, dtype=np.int32)
         self.depth: np.ndarray | None = None
         if depth_test:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
@@ -147,6 +149,37 @@ def test_depth_buffer_holds_24_bit_values_and_the_clear_value_elsewhere():
     k = round(0.35 * (2 ** 24 - 1))  # z = 0.3 -> z_ndc = -0.3 -> z_w = 0.35
     assert f.depth[15, 1] == k / (2 ** 24 - 1)
     assert f.depth[0, 15] == 1.0
+
+
+def test_the_clear_colour_fills_every_pixel_channel_by_channel():
+    # four distinct channel values: a fill of the wrong byte order or a channel dropped shows
+    src = scene(tri([(0, 0), (4, 0), (0, 4)]), w=5, h=3).replace(
+        "height = 3\n", "height = 3\nclear_color = [0.1, 0.5, 0.75, 0.25]\n", 1)
+    f = render(parse_scene(src))
+    want = [round(0.1 * 255), round(0.5 * 255), round(0.75 * 255), round(0.25 * 255)]  # 26, 128, 191, 64
+    assert want == [26, 128, 191, 64]
+    assert (f.color[~f.coverage] == want).all() and (~f.coverage).sum() > 0
+    assert rgba(f, 4, 2) == want and rgba(f, 0, 0) == [255, 255, 255, 255]
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_colour_quantization_is_round_half_even_of_the_clamped_value_and_nan_is_zero(dtype):
+    """framebuffer.quantize_color (in place, straight to uint8) against the formula it implements,
+    round_half_even(clamp(c, 0, 1) * 255) through int64, at every k / 255 and (k + 1/2) / 255
+    boundary and its neighbours; NaN (0 / 0 in a degenerate perspective division) stores 0."""
+    from renderer.framebuffer import quantize_color
+    from renderer.numbers import round_half_even
+
+    k = np.arange(256)
+    half = ((k + 0.5) / 255).astype(dtype)
+    values = np.concatenate([half, np.nextafter(half, dtype(2)), np.nextafter(half, dtype(-1)),
+                             (k / 255).astype(dtype), np.array([-0.0, -1e-30, 1.5, np.inf, -np.inf], dtype)])
+    c = np.stack([values, values[::-1], np.roll(values, 7), np.roll(values, 100)], axis=1)
+    want = round_half_even(np.clip(c, 0, 1) * 255).astype(np.uint8)
+    assert np.array_equal(quantize_color(c), want)
+    assert quantize_color(np.array([[np.nan, 0.5, np.nan, 1.0]], dtype)).tolist() == [[0, 128, 0, 255]]
+    exact = np.array([[Fraction(1, 510), Fraction(3, 510), Fraction(-1), Fraction(2)]], dtype=object)
+    assert quantize_color(exact).tolist() == [[0, 2, 0, 255]]  # exact halves to even: 1/2 -> 0, 3/2 -> 2
 
 
 def test_a_surface_that_d24_rounds_to_the_clear_value_is_discarded_but_d32f_keeps_it():
