@@ -206,7 +206,7 @@ def _span_disagreements(seed: int) -> int:
         T = 200
         scale = (4, 40, 300)[trial % 3]
         xy = rng.uniform(-scale / 4, scale, (T, 3, 2))
-        if trial % 4 == 0:
+        if trial % 4 < 2:  # under both tie rules (trial % 2)
             xy = np.round(xy * 2) / 2  # vertices on pixel centres and edges: ties
         if trial % 5 == 0:
             xy[:, 1, 1] = xy[:, 0, 1]  # horizontal edges
@@ -233,10 +233,12 @@ def test_fixed_point_spans_are_the_searched_spans():
     assert _span_disagreements(0) == 0
 
 
-_PLANTED_SPANS = {  # (text in fixed_point_ends, what a bug would write instead)
-    "owned edges strict": ("np.where(owned, -a, b + 1)", "np.where(owned, b + 1, b + 1)"),
-    "ceil as floor": ("a, b = C // d, -C // d", "a, b = C // d, -(C // d)"),
-    "horizontal ties lost": ("((C == 0) & owned)", "((C == 0) & ~owned)"),
+_PLANTED_SPANS = {  # (function, its text, what a bug would write instead)
+    "owned edges strict": ("_fixed_terms", "o = s.owned.astype(np.int64)", "o = 0 * s.owned.astype(np.int64)"),
+    "right end as ceil": ("_fixed_terms", "Q + o - 1, Q + o)", "Q + o, Q + o)"),
+    "left end one short": ("_fixed_terms", "np.where(left, d - o - Q,", "np.where(left, d - o - Q - 1,"),
+    "horizontal ties lost": ("fixed_point_ends", "(q[k] <= 0)", "(q[k] < 0)"),
+    "two left ends, last wins": ("fixed_point_ends", "np.maximum(left, q[k])", "q[k]"),
 }
 
 
@@ -245,7 +247,8 @@ def test_a_planted_span_solver_bug_is_caught(monkeypatch, bug: str):
     from renderer.stages import rasterize_triangles_batch as tb
     from tests.planted import planted_copy
 
-    monkeypatch.setattr(tb, "fixed_point_ends", planted_copy(tb, "fixed_point_ends", *_PLANTED_SPANS[bug]))
+    name, text, instead = _PLANTED_SPANS[bug]
+    monkeypatch.setattr(tb, name, planted_copy(tb, name, text, instead))
     assert _span_disagreements(0) > 0
 
 

@@ -397,36 +397,56 @@ def fixed_point_ends(s: Setup, opts: RenderOptions, row_tri: np.ndarray, gy: np.
     u = 2^subpixel_bits (:func:`pixel_centres`), is the exact int64
 
         e(x) = +-(dX (y u - A_y) - dY (x u - A_x)) = C - D x,
-        C = +-(dX (y u - A_y) + dY A_x),  D = +-dY u
+        C = +-(dX (y u - A_y) + dY A_x) = P y u + Q,  D = +-dY u
 
     (the sign is ``neg``'s; the same value, rearranged, because integer arithmetic below 2^63 is
     exact: :func:`fixed_point_exact`). The pixel passes the edge where e > 0, or e >= 0 on an
-    owned edge (:func:`_edge_pass`). For D = 0 that holds on the whole row or on none of it; for
-    D < 0 it holds for x >= floor(-C / |D|) + 1 (x >= ceil(-C / |D|) = -floor(C / |D|) when
-    owned), a left end; for D > 0 for x <= ceil(C / D) - 1 = -floor(-C / D) - 1
-    (x <= floor(C / D) when owned), a right end. So each end is the per-triangle code's own
-    decision, found without a search; the ends are clipped to the row's pixel range as
-    :func:`spans` clips them, so the Rows are identical."""
+    owned edge (:func:`_edge_pass`), i.e. where C - D x + o > 0 with o = 1 if owned else 0. So,
+    with d = |D| and floor division (integers throughout):
+
+    * D < 0 (a left end): x > -(C + o) / d, i.e. x >= floor((d - o - C) / d);
+    * D > 0 (a right end): x < (C + o) / d, i.e. x <= floor((C + o - 1) / d);
+    * D = 0: the whole row passes where C + o > 0, none of it elsewhere.
+
+    Each numerator is affine in the row's y u (:meth:`_fixed_terms`), so one floor division per
+    edge and row gives the per-triangle code's own decision, without a search. The row's
+    interval is the intersection of the left ends (their maximum), the right ends (their
+    minimum) and the row's pixel range, clipped as :func:`spans` clips it (xl in [x0, x1 + 1],
+    xr in [x0 - 1, x1]; a row failing a horizontal edge gets xr = x0 - 1), so the Rows are
+    identical."""
     unit = 1 << opts.subpixel_bits
-    xl, xr = x0.copy(), x1.copy()
-    py = gy * unit
+    g = np.take(_fixed_terms(s, unit), row_tri, axis=1)  # (10, rows): slope, offset, divisor per edge, kind
+    q = (g[0:3] * (gy * unit) + g[3:6]) // g[6:9]  # (3, rows): each edge's end (or C + o, flat)
+    kind = g[9]  # per edge k the base-4 digit k: 1 left end, 2 right end, 3 horizontal, 0 none
+    big = np.iinfo(np.int64).max
+    left = np.full(len(row_tri), np.iinfo(np.int64).min)
+    right = np.full(len(row_tri), big)
+    flat_fail = np.zeros(len(row_tri), bool)
     for k in range(3):
-        sgn = np.where(s.neg[:, k], -1, 1)
-        P = sgn * s.dX[:, k]
-        Q = sgn * (s.dY[:, k] * s.A0[:, k] - s.dX[:, k] * s.A1[:, k])
-        D = _take(sgn * s.dY[:, k] * unit, row_tri)
-        C = _take(P, row_tri) * py + _take(Q, row_tri)
-        owned = _take(s.owned[:, k], row_tri)
-        d = np.abs(D)
-        d[d == 0] = 1
-        a, b = C // d, -C // d  # floor(C / |D|), floor(-C / |D|)
-        left = np.clip(np.where(owned, -a, b + 1), x0, x1 + 1)
-        right = np.clip(np.where(owned, a, -b - 1), x0 - 1, x1)
-        xl = np.where(D < 0, np.maximum(xl, left), xl)
-        xr = np.where(D > 0, np.minimum(xr, right), xr)
-        flat_fail = (D == 0) & ~((C > 0) | ((C == 0) & owned))
-        xr = np.where(flat_fail, x0 - 1, xr)
+        digit = (kind >> (2 * k)) & 3
+        left = np.where(digit == 1, np.maximum(left, q[k]), left)
+        right = np.where(digit == 2, np.minimum(right, q[k]), right)
+        flat_fail |= (digit == 3) & (q[k] <= 0)
+    xl = np.minimum(np.maximum(left, x0), x1 + 1)
+    xr = np.where(flat_fail, x0 - 1, np.maximum(np.minimum(right, x1), x0 - 1))
     return xl, xr
+
+
+def _fixed_terms(s: Setup, unit: int) -> np.ndarray:
+    """(10, T) int64 for :func:`fixed_point_ends`: per edge k the numerator's slope (row 0 + k)
+    and offset (3 + k) in y u, the divisor (6 + k), and the edges' kinds (row 9, base-4 digit k:
+    1 left end, 2 right end, 3 horizontal), in the per-triangle set-up's integers."""
+    sgn = np.where(s.neg, -1, 1)
+    P = sgn * s.dX                                 # C = P (y u) + Q
+    Q = sgn * (s.dY * s.A0 - s.dX * s.A1)
+    D = sgn * s.dY * unit
+    o = s.owned.astype(np.int64)
+    d = np.where(D == 0, 1, np.abs(D))
+    left, right = D < 0, D > 0
+    slope = np.where(left, -P, P)
+    offset = np.where(left, d - o - Q, np.where(right, Q + o - 1, Q + o))
+    digits = np.where(left, 1, np.where(right, 2, 3)) << (2 * np.arange(3))
+    return np.concatenate([slope.T, offset.T, d.T, digits.sum(axis=1)[None, :]])
 
 
 @dataclass
