@@ -158,8 +158,8 @@ def setup(xyz: np.ndarray, inv_w: np.ndarray, colors: np.ndarray, opts: RenderOp
     if len(keep) < len(area):
         cov, xyz, inv_w, colors = cov[keep], xyz[keep], inv_w[keep], colors[keep]
     if flip.any():  # vertices 1 and 2 swapped where the triangle is clockwise (data moves only)
-        cov, xyz, inv_w, colors = (np.where(flip.reshape((-1,) + (1,) * (v.ndim - 1)), v[:, [0, 2, 1]], v)
-                                   for v in (cov, xyz, inv_w, colors))
+        f = np.nonzero(flip)[0]
+        cov, xyz, inv_w, colors = (_swap_12(v, f) for v in (cov, xyz, inv_w, colors))
 
     # pixel range of the bounding box (centres i + 1/2 inside [min, max])
     mn = np.minimum(np.minimum(cov[:, 0], cov[:, 1]), cov[:, 2])
@@ -173,8 +173,10 @@ def setup(xyz: np.ndarray, inv_w: np.ndarray, colors: np.ndarray, opts: RenderOp
     x0, y0 = np.maximum(lo[:, 0], bounds[0]), np.maximum(lo[:, 1], bounds[1])
     x1, y1 = np.minimum(hi[:, 0], bounds[2] - 1), np.minimum(hi[:, 1], bounds[3] - 1)
     ok = np.nonzero((x1 >= x0) & (y1 >= y0))[0]
-    keep, cov, xyz, inv_w, colors = keep[ok], cov[ok], xyz[ok], inv_w[ok], colors[ok]
-    x0, y0, x1, y1 = x0[ok], y0[ok], x1[ok], y1[ok]
+    if len(ok) < len(keep):
+        keep, cov, xyz, inv_w, colors = keep[ok], cov[ok], xyz[ok], inv_w[ok], colors[ok]
+        x0, y0, x1, y1 = x0[ok], y0[ok], x1[ok], y1[ok]
+        order = order[ok]
 
     owns = EDGE_OWNERS[opts.tie_rule]
     a, b = cov, cov[:, [1, 2, 0]]
@@ -194,7 +196,15 @@ def setup(xyz: np.ndarray, inv_w: np.ndarray, colors: np.ndarray, opts: RenderOp
     return Setup(tri=keep, x0=x0, y0=y0, x1=x1, y1=y1, A0=A0, A1=A1, dX=dX, dY=dY, neg=swap,
                  owned=np.asarray(owned, bool), xyz=xyz, inv_w=inv_w, colors=colors, a2=a2,
                  degenerate=_as_bool(a2 == 0), BX=pb[..., 0] - pa[..., 0], BY=pb[..., 1] - pa[..., 1],
-                 AX=pa[..., 0], AY=pa[..., 1], perm=order[ok])
+                 AX=pa[..., 0], AY=pa[..., 1], perm=order)
+
+
+def _swap_12(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """A copy of ``v`` (T, 3, ...) with vertices 1 and 2 swapped in the triangles ``f`` only
+    (a mesh's triangles mostly share one winding: the others are copied as they are)."""
+    out = v.copy()
+    out[f] = v[f][:, [0, 2, 1]]
+    return out
 
 
 def pixel_centres(g: np.ndarray, opts: RenderOptions, prec: Precision) -> np.ndarray:
