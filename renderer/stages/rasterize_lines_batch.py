@@ -185,7 +185,10 @@ def _exits_diamond(a: np.ndarray, b: np.ndarray, d: np.ndarray, major: np.ndarra
     n3 = 3 * ncol  # candidates per segment
     u = np.repeat(a_maj_c - cmaj, 3)  # a' along the major axis, per column
     ub = np.repeat(np.repeat(b[ar, major], ncol) - cmaj, 3)
-    c_min = (rows_f[:, None] + np.array([-0.5, 0.5, 1.5])[None, :]).ravel()
+    c_min = np.empty((len(rows_f), 3), dtype=np.result_type(rows_f, np.float64))  # the candidates' minor centres
+    for j, off in enumerate((-0.5, 0.5, 1.5)):  # one column at a time (a broadcast over 3 is slow)
+        c_min[:, j] = rows_f + np.float64(off)
+    c_min = c_min.ravel()
     v = np.repeat(a[ar, minor], n3) - c_min
     vb = np.repeat(b[ar, minor], n3) - c_min
     sigma = np.where(major == 0, 1.0, -1.0)
@@ -235,21 +238,28 @@ def rasterize_segments(xyz: np.ndarray, inv_w: np.ndarray, colors: np.ndarray, o
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         len2 = dd[:, 0] * dd[:, 0] + dd[:, 1] * dd[:, 1]
         cx, cy = xs.astype(prec.dtype) + half, ys.astype(prec.dtype) + half
-        pa_f, dd_f = pa[seg], dd[seg]
+        # per-segment operands gathered per fragment as 1-D arrays (the same elements as the
+        # (n, 2) and (n, 4) rows of before, whose short inner axis NumPy broadcasts slowly)
         if opts.line_interpolation == "major-axis":
-            m = np.where(np.abs(dd[:, 0]) >= np.abs(dd[:, 1]), 0, 1)[seg]
-            ar = np.arange(len(seg))
-            t = (np.where(m == 0, cx, cy) - pa_f[ar, m]) / dd_f[ar, m]
+            major_x = np.abs(dd[:, 0]) >= np.abs(dd[:, 1])
+            on = np.take(major_x, seg)
+            pam, ddm = np.where(major_x, pa[:, 0], pa[:, 1]), np.where(major_x, dd[:, 0], dd[:, 1])
+            t = (np.where(on, cx, cy) - np.take(pam, seg)) / np.take(ddm, seg)
         else:
-            t = ((cx - pa_f[:, 0]) * dd_f[:, 0] + (cy - pa_f[:, 1]) * dd_f[:, 1]) / len2[seg]
+            g = np.take(np.stack([pa[:, 0], dd[:, 0], pa[:, 1], dd[:, 1], len2]), seg, axis=1)
+            t = ((cx - g[0]) * g[1] + (cy - g[2]) * g[3]) / g[4]
             t = np.clip(t, dt(0), dt(1))
-        t = np.where(len2[seg] == 0, dt(0), t).astype(prec.dtype)
-        z = (one - t) * xyz[seg, 0, 2] + t * xyz[seg, 1, 2]
+        t = np.where(np.take(len2, seg) == 0, dt(0), t).astype(prec.dtype)
+        z = (one - t) * np.take(xyz[:, 0, 2], seg) + t * np.take(xyz[:, 1, 2], seg)
         if flat is not None:
             color = flat[seg]
         else:
-            qa, qb = (one - t) * inv_w[seg, 0], t * inv_w[seg, 1]
-            color = (qa[:, None] * colors[seg, 0] + qb[:, None] * colors[seg, 1]) / (qa + qb)[:, None]
+            qa, qb = (one - t) * np.take(inv_w[:, 0], seg), t * np.take(inv_w[:, 1], seg)
+            den = qa + qb
+            c = np.take(colors.transpose(1, 2, 0).reshape(8, -1), seg, axis=1)  # row 4 v + ch: vertex v, channel ch
+            color = np.empty((len(seg), 4), dtype=np.result_type(qa, c))
+            for ch in range(4):
+                color[:, ch] = (qa * c[ch] + qb * c[4 + ch]) / den
     # wide lines: a run of round(width) along the minor axis (rasterize_lines.widen)
     w = max(1, int(np.floor(width + 0.5)))
     if w > 1:
