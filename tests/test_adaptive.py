@@ -150,13 +150,50 @@ def test_depth_fallbacks_by_the_plane_equal_exact():
     """Depths the float bound cannot settle are found exactly from the primitive's plane
     (AdaptiveTriangles.plane_depth) instead of clipping it exactly: the frames are still the
     exact mode's, and the plane path is really taken (clipped triangles, where such depths occur)."""
+    import dataclasses
+
+    from renderer.scene import FramebufferSpec, ViewportRect
+
     taken = 0
-    for seed in range(4):
+    for seed in range(6):
         scene = clipping_scene(n=40, size=64, seed=seed)
+        if seed >= 4:  # a viewport that is not square, not at the origin, with a depth range
+            scene = dataclasses.replace(scene, framebuffer=FramebufferSpec(70, 52),
+                                        viewport=ViewportRect(5, 3, 61, 44, depth_range=(0.2, 0.9)))
         adapt = render(scene, make_options("mesa", precision="adaptive"))
         assert_same_as_exact(render(scene, make_options("mesa", precision="exact")), adapt)
         taken += adapt.counts["adaptive_plane_depths"]
     assert taken > 0
+
+
+def test_exact_clip_coordinates_and_plane_in_integers_equal_the_fraction_arithmetic():
+    """AdaptiveTriangles.clip_exact forms C_e p over common denominators in integers
+    (adaptive_triangles._exact_products) and plane_depth's normal by integer determinants
+    (_plane_normal): the same rationals as the Fraction matrix product, and a normal with
+    n . v = 0 at the three vertices, parallel to the Fraction cross product (also for a matrix
+    with non-dyadic entries, as a user's exact model matrix may have)."""
+    from renderer.paths import adaptive_triangles as at
+    from renderer.paths.balls import EXACT
+
+    rng = np.random.default_rng(11)
+    for trial in range(40):
+        C = EXACT.array(rng.normal(0, 3, (4, 4)))
+        if trial % 2:
+            C[rng.integers(0, 4), rng.integers(0, 4)] = Fraction(int(rng.integers(-9, 9)), 3)
+        pts = np.concatenate([rng.normal(0, 10.0 ** rng.integers(-3, 4), (3, 3)), np.ones((3, 1))], axis=1)
+        got = at._exact_products(at._over_common_denominator(C.ravel().tolist()), pts)
+        want = EXACT.array(pts) @ C.T
+        assert [[Fraction(v) for v in row] for row in got] == [[Fraction(v) for v in row] for row in want]
+        m = np.array(got, dtype=object)
+        n = at._plane_normal(m)
+        ref = [(-1) ** j * np.linalg.det(np.array(m[:, [c for c in range(4) if c != j]], float)) for j in range(4)]
+        if n is None:
+            continue
+        assert all(sum(n[j] * m[i, j] for j in range(4)) == 0 for i in range(3))
+        k = int(np.argmax(np.abs(ref)))
+        np.testing.assert_allclose(np.array(n, float) / n[k], np.array(ref) / ref[k], rtol=1e-6, atol=1e-9)
+    with pytest.raises(ValueError, match="cannot represent"):  # the exact mode's error for a non-finite value
+        at._exact_products(at._over_common_denominator(C.ravel().tolist()), np.array([[np.nan, 0, 0, 1.0]]))
 
 
 def test_rows_all_reads_four_bools_as_one_word():

@@ -4,7 +4,9 @@ bound cannot settle a decision (the argument: ``renderer.paths.adaptive``)."""
 
 from __future__ import annotations
 
+import math
 import time
+from fractions import Fraction
 from typing import Any
 
 import numpy as np
@@ -42,9 +44,10 @@ class AdaptiveTriangles:
             self.clip_v = self.pos @ C_r.T
             # |fl(C_r p) - C_e p| <= (gamma_4 + u) |C_r| |p| (Higham §3.1), computed with margin
             self.clip_r = inflate(7 * U * (np.abs(self.pos) @ np.abs(C_r).T))
-        self._clip_e: dict[int, np.ndarray] = {}
+        self._clip_e: dict[int, list[Fraction]] = {}  # vertex -> its exact clip coordinates (clip_exact)
         self._prim_e: dict[int, Any] = {}
         self._plane: dict[int, Any] = {}  # primitive -> the normal of its plane in clip space (plane_depth)
+        self._C_int: tuple[list[int], int] | None = None  # C_e over one denominator (clip_exact)
 
     # exact data, computed only where needed ----------------------------------------------------
 
@@ -52,7 +55,9 @@ class AdaptiveTriangles:
         """(k, 4) exact clip coordinates of vertices ``verts`` (cached): the exact mode's P V M p."""
         missing = [int(v) for v in verts if int(v) not in self._clip_e]
         if missing:
-            ce = EXACT.array(self.pos[missing]) @ self.C_e.T
+            if self._C_int is None:
+                self._C_int = _over_common_denominator(self.C_e.ravel().tolist())
+            ce = _exact_products(self._C_int, self.pos[missing])
             for v, row in zip(missing, ce):
                 self._clip_e[v] = row
         return np.array([self._clip_e[int(v)] for v in verts], dtype=object).reshape(len(verts), 4)
@@ -98,20 +103,21 @@ class AdaptiveTriangles:
         if self.opts.convention != "gl":
             return None
         if k not in self._plane:
-            m = self.clip_exact(self.tris[k])
-            cols = [[c for c in range(4) if c != j] for j in range(4)]
-            n = [(-1) ** j * _det3(m[:, cols[j]]) for j in range(4)]
-            self._plane[k] = n if n[2] != 0 else None
+            self._plane[k] = _plane_normal(self.clip_exact(self.tris[k]))
         n = self._plane[k]
         if n is None:
             return None
         vp, e = self.scene.viewport, EXACT.scalar
         near, far = vp.clamped_depth_range()
-        sx, sy = e(vp.width) / e(2), e(vp.height) / e(2)
-        xd = (e(x) + e(0.5) - (e(vp.x) + sx)) / sx
-        yd = (e(y) + e(0.5) - (e(vp.y) + sy)) / sy
-        zd = -(n[0] * xd + n[1] * yd + n[3]) / n[2]
-        return (e(far) - e(near)) / e(2) * zd + (e(near) + e(far)) / e(2)
+        # x_d = (x + 1/2 - (v_x + W/2)) / (W/2) = X / W with the integer X = 2x + 1 - 2 v_x - W, so
+        # z_d = -(n_x X H + n_y Y W + n_w W H) / (n_z W H) = A / B, and the window depth
+        # (f - n) / 2 z_d + (n + f) / 2 = ((f - n) A + (n + f) B) / (2 B): one exact quotient of integers
+        W, H = int(vp.width), int(vp.height)
+        X, Y = 2 * x + 1 - 2 * int(vp.x) - W, 2 * y + 1 - 2 * int(vp.y) - H
+        A, B = -(n[0] * X * H + n[1] * Y * W + n[3] * W * H), n[2] * W * H
+        d, s = e(far) - e(near), e(near) + e(far)
+        return Fraction(d.numerator * s.denominator * A + s.numerator * d.denominator * B,
+                        2 * B * d.denominator * s.denominator)
 
     # the draw --------------------------------------------------------------------------------------
 
@@ -367,10 +373,47 @@ class AdaptiveTriangles:
         counts[r0:r1] += raster.run()
 
 
-def _det3(m: np.ndarray) -> Any:
-    """The determinant of a 3 x 3 (exact) matrix, by the rule of Sarrus."""
-    return (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]) - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
-            + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
+def _over_common_denominator(values: list[Any]) -> tuple[list[int], int]:
+    """Exact rationals (Fractions, ints) as integers over one denominator: (N, L) with
+    values[i] = N[i] / L, L the least common multiple of their denominators."""
+    L = math.lcm(*(v.denominator for v in values)) if values else 1
+    return [v.numerator * (L // v.denominator) for v in values], L
+
+
+def _exact_products(C: tuple[list[int], int], points: np.ndarray) -> list[list[Fraction]]:
+    """Rows C_e p of the points (k, 4) floats, with C_e (4 x 4) given over one denominator
+    (:func:`_over_common_denominator`): each point's exact value over its own denominator,
+    the sums in integers, one Fraction per coordinate (the same rationals as the Fraction
+    matrix product ``EXACT.array(points) @ C_e.T``: Fractions are kept in lowest terms)."""
+    N, L = C
+    out = []
+    for p in points.tolist():
+        if not all(map(math.isfinite, p)):
+            EXACT.array(p)  # raises the exact mode's error for the value
+        ratios = [v.as_integer_ratio() for v in p]  # a float's exact value: (numerator, power of 2)
+        Lp = max(d for _, d in ratios)
+        P = [a * (Lp // d) for a, d in ratios]
+        out.append([Fraction(N[4 * j] * P[0] + N[4 * j + 1] * P[1] + N[4 * j + 2] * P[2] + N[4 * j + 3] * P[3],
+                             L * Lp) for j in range(4)])
+    return out
+
+
+def _plane_normal(m: np.ndarray) -> list[int] | None:
+    """The generalized cross product n of the three exact clip vertices ``m`` (3, 4) (n . v_i = 0:
+    n_j = (-1)^j det of m without column j), in integers: the vertices scaled by one positive
+    common denominator and n divided by the gcd of its entries, which scale n by a positive
+    factor and leave the plane, and every quotient of plane_depth, as they are. None where n_z = 0."""
+    N, _ = _over_common_denominator(m.ravel().tolist())
+    n = []
+    for j in range(4):
+        a, b, c = ([N[4 * i + col] for col in range(4) if col != j] for i in range(3))
+        det = (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+               + a[2] * (b[0] * c[1] - b[1] * c[0]))  # the rule of Sarrus
+        n.append(-det if j % 2 else det)
+    if n[2] == 0:
+        return None
+    g = math.gcd(*n)
+    return [int(v) // g for v in n]
 
 
 def _shoelace(x: np.ndarray, rx: np.ndarray, y: np.ndarray, ry: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
