@@ -387,7 +387,7 @@ class AdaptiveLines:
                 cv, rc = b_div(nn, rnn, den, rden)
                 ct = np.clip(cv, 0.0, 1.0) * 255
                 sure_ch = certain_round(ct, inflate(rc * 255 + U * ct))
-                out = np.rint(np.where(np.isfinite(ct), ct, 0.0)).astype(np.int64).astype(np.uint8)
+                out = np.rint(np.where(np.isfinite(ct), ct, 0.0)).astype(np.uint8)  # integers in [0, 255]: exact
                 if same[:, ch].any():
                     const = spread(same[:, ch]) & den_sure
                     out = np.where(const, spread(exact_const[:, ch]), out)

@@ -194,12 +194,17 @@ class FloatRaster:
             tt = np.clip(c, 0.0, 1.0) * 255
             # first bound: the triangle's static bound (valid over its whole pixel range)
             rc = np.take(bounds["RC"], t)
-            sure_ch = certain_round(tt, inflate((rc * 255)[:, None] + U * tt))
-            out = np.rint(np.where(np.isfinite(tt), tt, 0)).astype(np.int64).astype(np.uint8)
+            r = U * tt
+            rc255 = rc * 255
+            for ch in range(4):  # rc 255 + U tt, a column at a time (a broadcast over 4 is slow)
+                np.add(rc255, r[:, ch], out=r[:, ch])
+            sure_ch = certain_round(tt, inflate(r))
+            out = np.rint(np.where(np.isfinite(tt), tt, 0)).astype(np.uint8)  # integers in [0, 255]: exact
             # a channel equal at the three vertices is that value exactly, wherever sum q_i != 0
             # (certain when the static bound exists: it needs the denominator's lower bound > 0)
             cm, cq = np.take(bounds["const"], t, axis=0), np.take(bounds["const_q"], t, axis=0)  # (rows: take)
-            use = cm & np.isfinite(rc)[:, None]
+            finite = np.isfinite(rc)
+            use = cm if finite.all() else cm & finite[:, None]
             if use.any():
                 out = np.where(use, cq, out)
                 sure_ch |= use

@@ -107,7 +107,7 @@ def quantize_exact(c: np.ndarray, mask: np.ndarray) -> np.ndarray:
     (float64 where certified, Fractions for the rest)."""
     with np.errstate(invalid="ignore"):
         tt = np.clip(c, 0.0, 1.0) * 255
-        out = np.rint(np.where(np.isfinite(tt), tt, 0)).astype(np.int64).astype(np.uint8)
+        out = np.rint(np.where(np.isfinite(tt), tt, 0)).astype(np.uint8)  # integers in [0, 255]: exact
         unsure = mask & ~certain_round(tt, inflate(U * np.abs(tt)))
     where = np.nonzero(unsure)
     if len(where[0]):  # each distinct value once, in Fractions (a constant channel repeats one value)
