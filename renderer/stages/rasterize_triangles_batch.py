@@ -418,7 +418,7 @@ def fixed_point_ends(s: Setup, opts: RenderOptions, row_tri: np.ndarray, gy: np.
     * D > 0 (a right end): x < (C + o) / d, i.e. x <= floor((C + o - 1) / d);
     * D = 0: the whole row passes where C + o > 0, none of it elsewhere.
 
-    Each numerator is affine in the row's y u (:meth:`_fixed_terms`), so one floor division per
+    Each numerator is affine in the row's y u (:func:`_fixed_terms`), so one floor division per
     edge and row gives the per-triangle code's own decision, without a search. The row's
     interval is the intersection of the left ends (their maximum), the right ends (their
     minimum) and the row's pixel range, clipped as :func:`spans` clips it (xl in [x0, x1 + 1],
@@ -427,10 +427,9 @@ def fixed_point_ends(s: Setup, opts: RenderOptions, row_tri: np.ndarray, gy: np.
     unit = 1 << opts.subpixel_bits
     g = np.take(_fixed_terms(s, unit), row_tri, axis=1)  # (10, rows): slope, offset, divisor per edge, kind
     q = (g[0:3] * (gy * unit) + g[3:6]) // g[6:9]  # (3, rows): each edge's end (or C + o, flat)
-    kind = g[9]  # per edge k the base-4 digit k: 1 left end, 2 right end, 3 horizontal, 0 none
-    big = np.iinfo(np.int64).max
+    kind = g[9]  # per edge k the base-4 digit k: 1 left end, 2 right end, 3 horizontal
     left = np.full(len(row_tri), np.iinfo(np.int64).min)
-    right = np.full(len(row_tri), big)
+    right = np.full(len(row_tri), np.iinfo(np.int64).max)
     flat_fail = np.zeros(len(row_tri), bool)
     for k in range(3):
         digit = (kind >> (2 * k)) & 3
