@@ -45,6 +45,7 @@ code, so the output never depends on which path ran.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Callable, Iterator
 
 import numpy as np
@@ -295,10 +296,10 @@ def spans(s: Setup, opts: RenderOptions, prec: Precision, certify: Any = None,
         return Rows(e, e, e, e, e)
     row_tri = np.repeat(np.arange(len(ny)), ny)
     start = np.cumsum(ny) - ny
-    gy = _take(s.y0, row_tri) + (np.arange(n_rows) - np.repeat(start, ny))
-    x0, x1 = _take(s.x0, row_tri), _take(s.x1, row_tri)
+    gy = np.repeat(s.y0 - start, ny) + np.arange(n_rows)  # y0 + (i - start): integers, exact
+    x0, x1 = np.repeat(s.x0, ny), np.repeat(s.x1, ny)  # per triangle -> its rows (row_tri is sorted)
     if certify is None and fixed_point_exact(s, opts):
-        xl, xr = fixed_point_ends(s, opts, row_tri, gy, x0, x1)
+        xl, xr = fixed_point_ends(s, opts, row_tri, gy, x0, x1, ny)
         return Rows(row_tri, gy, xl, xr, np.zeros(0, np.int64))
     py = pixel_centres(gy, opts, prec)
     xl, xr = x0.copy(), x1.copy()
@@ -400,8 +401,10 @@ def fixed_point_exact(s: Setup, opts: RenderOptions) -> bool:
 
 
 def fixed_point_ends(s: Setup, opts: RenderOptions, row_tri: np.ndarray, gy: np.ndarray, x0: np.ndarray,
-                     x1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The covered x interval of every row, solved in exact integers (fixed point only).
+                     x1: np.ndarray, ny: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The covered x interval of every row, solved in exact integers (fixed point only);
+    ``ny`` (T,), where given: the rows of each triangle, consecutive (``row_tri`` is then
+    ``np.repeat(arange(T), ny)``, and the per-triangle terms are spread, not gathered).
 
     In fixed point the per-triangle code's edge function at pixel (x, y), centre (x u, y u) with
     u = 2^subpixel_bits (:func:`pixel_centres`), is the exact int64
@@ -425,7 +428,8 @@ def fixed_point_ends(s: Setup, opts: RenderOptions, row_tri: np.ndarray, gy: np.
     xr in [x0 - 1, x1]; a row failing a horizontal edge gets xr = x0 - 1), so the Rows are
     identical."""
     unit = 1 << opts.subpixel_bits
-    g = np.take(_fixed_terms(s, unit), row_tri, axis=1)  # (10, rows): slope, offset, divisor per edge, kind
+    terms = _fixed_terms(s, unit)  # (10, T): slope, offset, divisor per edge, kind
+    g = np.take(terms, row_tri, axis=1) if ny is None else np.repeat(terms, ny, axis=1)  # (10, rows)
     q = (g[0:3] * (gy * unit) + g[3:6]) // g[6:9]  # (3, rows): each edge's end (or C + o, flat)
     kind = g[9]  # per edge k the base-4 digit k: 1 left end, 2 right end, 3 horizontal
     left = np.full(len(row_tri), np.iinfo(np.int64).min)
@@ -465,16 +469,18 @@ class Fragments:
     x: np.ndarray
     y: np.ndarray
     tri: np.ndarray
-    used: np.ndarray    # the rows with fragments, in order
-    row_of: np.ndarray  # fragment -> index into ``used``
-    per_row: np.ndarray | None = None  # fragments of each used row (row_of is np.repeat(arange, per_row))
+    used: np.ndarray     # the rows with fragments, in order
+    per_row: np.ndarray  # fragments of each used row, consecutive
+
+    @cached_property
+    def row_of(self) -> np.ndarray:
+        """Fragment -> index into ``used`` (made when asked: the paths spread with :meth:`per_fragment`)."""
+        return np.repeat(np.arange(len(self.used)), self.per_row)
 
     def per_fragment(self, v: np.ndarray) -> np.ndarray:
         """A value per used row (len(used),) -> per fragment (the same as v[row_of], faster);
         several values at once as (k, len(used)) -> (k, len(self)) (one call for k arrays)."""
-        if self.per_row is not None:
-            return np.repeat(v, self.per_row, axis=-1)
-        return _take(v, self.row_of)
+        return np.repeat(v, self.per_row, axis=-1)
 
     def __len__(self) -> int:
         return len(self.x)
@@ -491,10 +497,9 @@ def expand(rows: Rows, r0: int = 0, r1: int | None = None, drop: np.ndarray | No
     n = n[used]
     used += r0
     total = int(n.sum())
-    row_of = np.repeat(np.arange(len(used)), n)
     start = np.cumsum(n) - n
     x = np.repeat(_take(rows.xl, used) - start, n) + np.arange(total)
-    return Fragments(x, np.repeat(_take(rows.y, used), n), np.repeat(_take(rows.tri, used), n), used, row_of, n)
+    return Fragments(x, np.repeat(_take(rows.y, used), n), np.repeat(_take(rows.tri, used), n), used, n)
 
 
 class Shader:
@@ -513,7 +518,6 @@ class Shader:
         self.s, self.frags, self.prec, self.flat = s, frags, prec, flat
         half = prec.scalar(0.5)
         used = frags.used
-        self.row_of = frags.row_of
         rt = _take(rows.tri, used)
         self._row_tri = rt
         cy = prec.array(_take(rows.y, used)) + half
@@ -546,7 +550,7 @@ class Shader:
     def z(self, sel: np.ndarray | None = None) -> np.ndarray:
         lam = self.lam(sel)
         zv = self.s.xyz[:, :, 2]
-        if sel is None and self.frags.per_row is not None:  # the vertex depths per row, then per fragment
+        if sel is None:  # the vertex depths per row, then per fragment
             zf = self.frags.per_fragment(zv[self._row_tri].T)
             return lam[0] * zf[0] + lam[1] * zf[1] + lam[2] * zf[2]
         t = self.frags.tri if sel is None else _take(self.frags.tri, sel)
@@ -558,7 +562,7 @@ class Shader:
         if self.flat is not None:
             return self.flat[_take(self.s.tri, t)]
         f = self.frags
-        if f.per_row is not None and 2 * len(sel) >= len(f):
+        if 2 * len(sel) >= len(f):
             # most fragments: the per-triangle values spread per row (np.repeat), every fragment
             # computed, then the selection (the same operations on the same operands per fragment)
             lam = self.lam()
