@@ -558,9 +558,8 @@ class Shader:
 
     def color(self, sel: np.ndarray) -> np.ndarray:
         every = len(sel) == len(self.frags)  # sel is sorted and unique: every fragment, in order
-        t = self.frags.tri if every else _take(self.frags.tri, sel)
         if self.flat is not None:
-            return self.flat[_take(self.s.tri, t)]
+            return self.flat[_take(self.s.tri, self.frags.tri if every else _take(self.frags.tri, sel))]
         f = self.frags
         if 2 * len(sel) >= len(f):
             # most fragments: the per-triangle values spread per row (np.repeat), every fragment
@@ -571,7 +570,7 @@ class Shader:
             pick = None if every else sel
         else:
             lam = self.lam(None if every else sel)
-            rt, pick = t, None
+            rt, pick = (f.tri if every else _take(f.tri, sel)), None
             spread = _same
         ct = np.take(self.s.color_terms(), rt, axis=1)  # 1/w_i and the vertex colours of each row (or fragment)
         # one channel at a time: its arrays stay in the cache (a (12, m) stack of them measured slower)
