@@ -32,14 +32,19 @@ def clip_polygons(clip: np.ndarray, attrs: np.ndarray, counts: np.ndarray | None
         return clip, attrs, np.zeros(0, np.int64)
     poly = np.concatenate([clip, attrs], axis=2)
     c = np.full(P, V, np.int64) if counts is None else np.asarray(counts, np.int64).copy()
+    d_all = None  # the distances of poly's vertices to the six planes, while poly is unchanged
     for k in range(6):
         if not c.any():
             break
         P, V, C = poly.shape
-        d = distances(poly[:, :, :4].reshape(-1, 4))[:, k].reshape(P, V)
+        if d_all is None:
+            d_all = distances(poly[:, :, :4].reshape(-1, 4)).reshape(P, V, -1)
+        d = d_all[:, :, k]
         i = np.arange(V)
         valid = i[None, :] < c[:, None]
         inside = np.asarray(d >= 0, dtype=bool) & valid
+        if not (valid & ~inside).any():  # every vertex inside this plane: each polygon is emitted as it is
+            continue
         j = np.where(i[None, :] + 1 < c[:, None], i[None, :] + 1, 0)
         inside_j = np.take_along_axis(inside, j, axis=1)
         cross = valid & (inside != inside_j)
@@ -59,7 +64,7 @@ def clip_polygons(clip: np.ndarray, attrs: np.ndarray, counts: np.ndarray | None
             d_in, d_out = np.where(ins, da, db), np.where(ins, db, da)
             t = d_in / (d_in - d_out)
             out[pc, pos[pc, vc] + ins] = p_in + t[:, None] * (p_out - p_in)
-        poly, c = out, new_c
+        poly, c, d_all = out, new_c, None
     # nothing reaches the divide with w <= 0; fewer than 3 vertices is nothing
     P, V, C = poly.shape
     valid = np.arange(V)[None, :] < c[:, None]
