@@ -40,6 +40,7 @@ __all__ = [
     "floor_int",
     "ceil_int",
     "to_float64",
+    "over_common_denominator",
 ]
 
 
@@ -138,6 +139,15 @@ def _is_object(values: np.ndarray) -> bool:
 
 
 _floor_obj = np.frompyfunc(math.floor, 1, 1)
+
+
+def over_common_denominator(values: list[Any], multiple_of: int = 1) -> tuple[list[int], int]:
+    """Exact rationals (Fractions, ints) as integers over one denominator: (N, L) with
+    values[i] = N[i] / L, L the least common multiple of their denominators and ``multiple_of``
+    (so that, say, L / 2 is an integer too). Integer arithmetic on N is exact and needs no gcd
+    per operation, which Fraction arithmetic does."""
+    L = math.lcm(multiple_of, *(v.denominator for v in values))
+    return [v.numerator * (L // v.denominator) for v in values], L
 
 
 def floor_int(values: np.ndarray) -> np.ndarray:

@@ -172,16 +172,18 @@ def test_exact_clip_coordinates_and_plane_in_integers_equal_the_fraction_arithme
     (_plane_normal): the same rationals as the Fraction matrix product, and a normal with
     n . v = 0 at the three vertices, parallel to the Fraction cross product (also for a matrix
     with non-dyadic entries, as a user's exact model matrix may have)."""
+    from renderer.numbers import over_common_denominator
     from renderer.paths import adaptive_triangles as at
     from renderer.paths.balls import EXACT
 
+    assert over_common_denominator([Fraction(1, 3), Fraction(-5, 4), 7], multiple_of=2) == ([4, -15, 84], 12)
     rng = np.random.default_rng(11)
     for trial in range(40):
         C = EXACT.array(rng.normal(0, 3, (4, 4)))
         if trial % 2:
             C[rng.integers(0, 4), rng.integers(0, 4)] = Fraction(int(rng.integers(-9, 9)), 3)
         pts = np.concatenate([rng.normal(0, 10.0 ** rng.integers(-3, 4), (3, 3)), np.ones((3, 1))], axis=1)
-        got = at._exact_products(at._over_common_denominator(C.ravel().tolist()), pts)
+        got = at._exact_products(over_common_denominator(C.ravel().tolist()), pts)
         want = EXACT.array(pts) @ C.T
         assert [[Fraction(v) for v in row] for row in got] == [[Fraction(v) for v in row] for row in want]
         m = np.array(got, dtype=object)
@@ -193,7 +195,7 @@ def test_exact_clip_coordinates_and_plane_in_integers_equal_the_fraction_arithme
         k = int(np.argmax(np.abs(ref)))
         np.testing.assert_allclose(np.array(n, float) / n[k], np.array(ref) / ref[k], rtol=1e-6, atol=1e-9)
     with pytest.raises(ValueError, match="cannot represent"):  # the exact mode's error for a non-finite value
-        at._exact_products(at._over_common_denominator(C.ravel().tolist()), np.array([[np.nan, 0, 0, 1.0]]))
+        at._exact_products(over_common_denominator(C.ravel().tolist()), np.array([[np.nan, 0, 0, 1.0]]))
 
 
 def test_rows_all_reads_four_bools_as_one_word():

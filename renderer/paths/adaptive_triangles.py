@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from ..numbers import to_float64
+from ..numbers import over_common_denominator, to_float64
 from ..scene import Draw
 from ..stages.clip import clip_polygon, outcodes
 from ..stages.clip_to_window import clip_to_window
@@ -56,7 +56,7 @@ class AdaptiveTriangles:
         missing = [int(v) for v in verts if int(v) not in self._clip_e]
         if missing:
             if self._C_int is None:
-                self._C_int = _over_common_denominator(self.C_e.ravel().tolist())
+                self._C_int = over_common_denominator(self.C_e.ravel().tolist())
             ce = _exact_products(self._C_int, self.pos[missing])
             for v, row in zip(missing, ce):
                 self._clip_e[v] = row
@@ -373,16 +373,9 @@ class AdaptiveTriangles:
         counts[r0:r1] += raster.run()
 
 
-def _over_common_denominator(values: list[Any]) -> tuple[list[int], int]:
-    """Exact rationals (Fractions, ints) as integers over one denominator: (N, L) with
-    values[i] = N[i] / L, L the least common multiple of their denominators."""
-    L = math.lcm(*(v.denominator for v in values)) if values else 1
-    return [v.numerator * (L // v.denominator) for v in values], L
-
-
 def _exact_products(C: tuple[list[int], int], points: np.ndarray) -> list[list[Fraction]]:
     """Rows C_e p of the points (k, 4) floats, with C_e (4 x 4) given over one denominator
-    (:func:`_over_common_denominator`): each point's exact value over its own denominator,
+    (:func:`renderer.numbers.over_common_denominator`): each point's exact value over its own denominator,
     the sums in integers, one Fraction per coordinate (the same rationals as the Fraction
     matrix product ``EXACT.array(points) @ C_e.T``: Fractions are kept in lowest terms)."""
     N, L = C
@@ -403,7 +396,7 @@ def _plane_normal(m: np.ndarray) -> list[int] | None:
     n_j = (-1)^j det of m without column j), in integers: the vertices scaled by one positive
     common denominator and n divided by the gcd of its entries, which scale n by a positive
     factor and leave the plane, and every quotient of plane_depth, as they are. None where n_z = 0."""
-    N, _ = _over_common_denominator(m.ravel().tolist())
+    N, _ = over_common_denominator(m.ravel().tolist())
     n = []
     for j in range(4):
         a, b, c = ([N[4 * i + col] for col in range(4) if col != j] for i in range(3))
@@ -413,7 +406,7 @@ def _plane_normal(m: np.ndarray) -> list[int] | None:
     if n[2] == 0:
         return None
     g = math.gcd(*n)
-    return [int(v) // g for v in n]
+    return [v // g for v in n]
 
 
 def _shoelace(x: np.ndarray, rx: np.ndarray, y: np.ndarray, ry: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

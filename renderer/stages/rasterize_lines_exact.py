@@ -32,9 +32,10 @@ snapped and unsnapped, with endpoints on pixel centres, edges and diamond corner
 from __future__ import annotations
 
 from fractions import Fraction
-from math import lcm
 
 import numpy as np
+
+from ..numbers import over_common_denominator
 
 _HALF_PLANES = ((1, 1), (1, -1), (-1, 1), (-1, -1))
 _INT64_SAFE = 1 << 28  # |scaled values| below this: every product below stays under 2^62
@@ -46,9 +47,8 @@ def diamond_pixels_rational(pa: np.ndarray, pb: np.ndarray, nudge: tuple[Fractio
     numbers), nudged by ``nudge``; int64 arrays (x, y) in the Fraction code's order."""
     a = [Fraction(pa[0]) + nudge[0], Fraction(pa[1]) + nudge[1]]
     b = [Fraction(pb[0]) + nudge[0], Fraction(pb[1]) + nudge[1]]
-    L = lcm(2, *(v.denominator for v in a + b))
-    A = [v.numerator * (L // v.denominator) for v in a]
-    B = [v.numerator * (L // v.denominator) for v in b]
+    AB, L = over_common_denominator(a + b, multiple_of=2)  # L even: centre k + 1/2 is k L + L / 2
+    A, B = AB[:2], AB[2:]
     D = [B[0] - A[0], B[1] - A[1]]
     if D[0] == 0 and D[1] == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)

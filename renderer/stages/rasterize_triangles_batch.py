@@ -299,7 +299,7 @@ def spans(s: Setup, opts: RenderOptions, prec: Precision, certify: Any = None,
     gy = np.repeat(s.y0 - start, ny) + np.arange(n_rows)  # y0 + (i - start): integers, exact
     x0, x1 = np.repeat(s.x0, ny), np.repeat(s.x1, ny)  # per triangle -> its rows (row_tri is sorted)
     if certify is None and fixed_point_exact(s, opts):
-        xl, xr = fixed_point_ends(s, opts, row_tri, gy, x0, x1, ny)
+        xl, xr = fixed_point_ends(s, opts, ny, gy, x0, x1)
         return Rows(row_tri, gy, xl, xr, np.zeros(0, np.int64))
     py = pixel_centres(gy, opts, prec)
     xl, xr = x0.copy(), x1.copy()
@@ -400,11 +400,11 @@ def fixed_point_exact(s: Setup, opts: RenderOptions) -> bool:
     return reach < _SOLVE_LIMIT and centres < _SOLVE_LIMIT
 
 
-def fixed_point_ends(s: Setup, opts: RenderOptions, row_tri: np.ndarray, gy: np.ndarray, x0: np.ndarray,
-                     x1: np.ndarray, ny: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The covered x interval of every row, solved in exact integers (fixed point only);
-    ``ny`` (T,), where given: the rows of each triangle, consecutive (``row_tri`` is then
-    ``np.repeat(arange(T), ny)``, and the per-triangle terms are spread, not gathered).
+def fixed_point_ends(s: Setup, opts: RenderOptions, ny: np.ndarray, gy: np.ndarray, x0: np.ndarray,
+                     x1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The covered x interval of every row, solved in exact integers (fixed point only); the
+    rows are those of :func:`spans`: ``ny`` (T,) consecutive rows per triangle, ``gy`` their y,
+    ``x0``, ``x1`` their triangle's pixel range.
 
     In fixed point the per-triangle code's edge function at pixel (x, y), centre (x u, y u) with
     u = 2^subpixel_bits (:func:`pixel_centres`), is the exact int64
@@ -428,13 +428,12 @@ def fixed_point_ends(s: Setup, opts: RenderOptions, row_tri: np.ndarray, gy: np.
     xr in [x0 - 1, x1]; a row failing a horizontal edge gets xr = x0 - 1), so the Rows are
     identical."""
     unit = 1 << opts.subpixel_bits
-    terms = _fixed_terms(s, unit)  # (10, T): slope, offset, divisor per edge, kind
-    g = np.take(terms, row_tri, axis=1) if ny is None else np.repeat(terms, ny, axis=1)  # (10, rows)
+    g = np.repeat(_fixed_terms(s, unit), ny, axis=1)  # (10, rows): slope, offset, divisor per edge, kind
     q = (g[0:3] * (gy * unit) + g[3:6]) // g[6:9]  # (3, rows): each edge's end (or C + o, flat)
     kind = g[9]  # per edge k the base-4 digit k: 1 left end, 2 right end, 3 horizontal
-    left = np.full(len(row_tri), np.iinfo(np.int64).min)
-    right = np.full(len(row_tri), np.iinfo(np.int64).max)
-    flat_fail = np.zeros(len(row_tri), bool)
+    left = np.full(len(gy), np.iinfo(np.int64).min)
+    right = np.full(len(gy), np.iinfo(np.int64).max)
+    flat_fail = np.zeros(len(gy), bool)
     for k in range(3):
         digit = (kind >> (2 * k)) & 3
         left = np.where(digit == 1, np.maximum(left, q[k]), left)
@@ -553,7 +552,7 @@ class Shader:
         if sel is None:  # the vertex depths per row, then per fragment
             zf = self.frags.per_fragment(zv[self._row_tri].T)
             return lam[0] * zf[0] + lam[1] * zf[1] + lam[2] * zf[2]
-        t = self.frags.tri if sel is None else _take(self.frags.tri, sel)
+        t = _take(self.frags.tri, sel)
         return lam[0] * _take(zv[:, 0], t) + lam[1] * _take(zv[:, 1], t) + lam[2] * _take(zv[:, 2], t)
 
     def color(self, sel: np.ndarray) -> np.ndarray:
