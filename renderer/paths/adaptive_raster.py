@@ -191,23 +191,25 @@ class FloatRaster:
             return self._flat_q[self.rank[sub[t]]]
         c = sh.color(sel)
         with np.errstate(all="ignore"):
-            tt = np.clip(c, 0.0, 1.0) * 255
-            # first bound: the triangle's static bound (valid over its whole pixel range)
-            rc = np.take(bounds["RC"], t)
-            r = U * tt
-            rc255 = rc * 255
-            for ch in range(4):  # rc 255 + U tt, a column at a time (a broadcast over 4 is slow)
-                np.add(rc255, r[:, ch], out=r[:, ch])
-            sure_ch = certain_round(tt, inflate(r))
-            out = np.rint(np.where(np.isfinite(tt), tt, 0)).astype(np.uint8)  # integers in [0, 255]: exact
+            rc = np.take(bounds["RC"], t)  # the triangle's static bound (valid over its whole pixel range)
             # a channel equal at the three vertices is that value exactly, wherever sum q_i != 0
             # (certain when the static bound exists: it needs the denominator's lower bound > 0)
             cm, cq = np.take(bounds["const"], t, axis=0), np.take(bounds["const_q"], t, axis=0)  # (rows: take)
             finite = np.isfinite(rc)
             use = cm if finite.all() else cm & finite[:, None]
-            if use.any():
-                out = np.where(use, cq, out)
-                sure_ch |= use
+            out, sure_ch = cq.copy(), use.copy()
+            rc255 = rc * 255
+            for ch in range(4):  # a channel at a time: contiguous arrays, and none for a channel
+                u = use[:, ch]   # that the constant rule settles at every fragment (alpha, mostly)
+                if u.all():
+                    continue
+                tt = np.clip(c[:, ch], 0.0, 1.0) * 255
+                r = U * tt
+                np.add(rc255, r, out=r)  # first bound: rc 255 + U tt
+                sure_c = certain_round(tt, inflate(r))
+                q = np.rint(np.where(np.isfinite(tt), tt, 0)).astype(np.uint8)  # integers in [0, 255]: exact
+                out[:, ch] = np.where(u, cq[:, ch], q) if u.any() else q
+                sure_ch[:, ch] = sure_c | u
             sure = _rows_all(sure_ch)
         todo = np.nonzero(~sure)[0]
         if len(todo):  # second bound: from this fragment's own denominator
@@ -220,10 +222,11 @@ class FloatRaster:
             RD = inflate(RQ.sum(axis=1) + 3 * U * (np.abs(q[0]) + np.abs(q[1]) + np.abs(q[2])))
             ct = c[todo]
             with np.errstate(all="ignore"):
+                tt = np.clip(ct, 0.0, 1.0) * 255
                 den = (np.abs(D) - RD) * (1 - 2.0 ** -40)
                 rc2 = inflate((RN + (np.abs(ct) + 2.0) * RD[:, None]) / np.where(den > 0, den, np.nan)[:, None]
                          + U * np.abs(ct))
-                sure2 = (certain_round(tt[todo], inflate(rc2 * 255 + U * tt[todo])) & (rc2 < 1)).all(axis=1) & (den > 0)
+                sure2 = (certain_round(tt, inflate(rc2 * 255 + U * tt)) & (rc2 < 1)).all(axis=1) & (den > 0)
             sure[todo] = sure2
         for qi in np.nonzero(~sure)[0]:
             self.stats["adaptive_exact_colors"] += 1
@@ -276,61 +279,69 @@ def _static_bounds(s: Any, XR: np.ndarray, IR: np.ndarray, CR: np.ndarray, opts:
                               + dY * (rax + 2 * c4 * Mx) + rdY * (Mx * (1 + c4) + rax))
             out["rE"] = rE
             out["rdY"] = rdY_all
-        # barycentrics: lambda_i = E'_i / a2 with (a, b) = vertices (i+1, i+2)
+        # barycentrics: lambda_i = E'_i / a2 with (a, b) = vertices (i+1, i+2). From here on the
+        # values are vertex- and corner-major, (3, T), (4, 3, T), (3, 4, T): each NumPy operation
+        # then runs its inner loop over the triangles, not over an axis of 3 or 4 (several times
+        # slower); the operations, and their order in every sum, are those of the derivation
         a2 = np.abs(s.a2)
-        w = xyz[:, :, :2]
-        wx, wy = w[:, :, 0], w[:, :, 1]
         rx, ry = XR[:, :, 0], XR[:, :, 1]
-        _, ra2 = _area(wx, rx, wy, ry)
-        RL = np.zeros((T, 3))
-        Lmax = np.zeros((T, 3))
-        corners = [(x0, y0), (x0, y1), (x1, y0), (x1, y1)]
-        lam_all = np.zeros((T, 4, 3))
+        _, ra2 = _area(xyz[:, :, 0], rx, xyz[:, :, 1], ry)
+        RL, Lmax = np.empty((3, T)), np.empty((3, T))
+        lam_all = np.empty((4, 3, T))  # at the corners (x0, y0), (x0, y1), (x1, y0), (x1, y1)
         for i in range(3):
             ia, ib = (i + 1) % 3, (i + 2) % 3
             bx, by = s.BX[:, i], s.BY[:, i]
             ax, ay = s.AX[:, i], s.AY[:, i]
-            lam_c = np.stack([(bx * (cy - ay) - by * (cx - ax)) / s.a2 for cx, cy in corners], axis=1)
-            lam_all[:, :, i] = lam_c
-            Lmax[:, i] = np.abs(lam_c).max(axis=1) + 1.0
+            dy, dx = (y0 - ay, y1 - ay), (x0 - ax, x1 - ax)
+            for k, (jx, jy) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+                np.divide(bx * dy[jy] - by * dx[jx], s.a2, out=lam_all[k, i])
+            Lmax[i] = np.abs(lam_all[:, i]).max(axis=0) + 1.0
             rbx_ = inflate(rx[:, ia] + rx[:, ib] + U * np.abs(bx))
             rby_ = inflate(ry[:, ia] + ry[:, ib] + U * np.abs(by))
-            My = np.maximum(np.abs(y0 - ay), np.abs(y1 - ay)) * (1 + c4)
-            Mx = np.maximum(np.abs(x0 - ax), np.abs(x1 - ax)) * (1 + c4)
+            My = np.maximum(np.abs(dy[0]), np.abs(dy[1])) * (1 + c4)
+            Mx = np.maximum(np.abs(dx[0]), np.abs(dx[1])) * (1 + c4)
             RE = inflate(np.abs(bx) * (ry[:, ia] + 2 * c4 * My) + rbx_ * (My * (1 + c4) + ry[:, ia])
                     + np.abs(by) * (rx[:, ia] + 2 * c4 * Mx) + rby_ * (Mx * (1 + c4) + rx[:, ia]))
-            RL[:, i] = inflate((RE + Lmax[:, i] * ra2) / (a2 * (1 - 2.0 ** -40)) + 2 * U * Lmax[:, i])
-        bad = ~(RL < 0.5).all(axis=1) | ~(a2 > 2 * ra2)
-        RL[bad] = np.inf
-        z = np.abs(xyz[:, :, 2])
-        rz = XR[:, :, 2]
-        out["RZ"] = inflate((RL * z + Lmax * rz + RL * rz).sum(axis=1) + 4 * U * (Lmax * (z + rz)).sum(axis=1))
-        iw = np.abs(s.inv_w)
-        RQ = inflate(RL * iw + Lmax * IR + RL * IR + U * Lmax * (iw + IR))
-        out["RQ"] = RQ
-        Q = Lmax * (iw + IR) + RL
-        cv = np.abs(s.colors)
-        RN = inflate((RQ[:, :, None] * cv + Q[:, :, None] * CR + RQ[:, :, None] * CR).sum(axis=1)
-                + 4 * U * (Q[:, :, None] * (cv + CR)).sum(axis=1))
-        out["RN"] = RN
+            RL[i] = inflate((RE + Lmax[i] * ra2) / (a2 * (1 - 2.0 ** -40)) + 2 * U * Lmax[i])
+        bad = ~(RL < 0.5).all(axis=0) | ~(a2 > 2 * ra2)
+        RL[:, bad] = np.inf
+        z = np.abs(_vertex_major(xyz[:, :, 2]))
+        rz = _vertex_major(XR[:, :, 2])
+        out["RZ"] = inflate((RL * z + Lmax * rz + RL * rz).sum(axis=0) + 4 * U * (Lmax * (z + rz)).sum(axis=0))
+        iwv, IRv = _vertex_major(s.inv_w), _vertex_major(IR)
+        iw = np.abs(iwv)
+        RQ = inflate(RL * iw + Lmax * IRv + RL * IRv + U * Lmax * (iw + IRv))
+        out["RQ"] = np.ascontiguousarray(RQ.T)
+        Q = Lmax * (iw + IRv) + RL
+        cols, CRv = _vertex_major(s.colors), _vertex_major(CR)  # (3, 4, T)
+        cv = np.abs(cols)
+        RN = inflate((RQ[:, None] * cv + Q[:, None] * CRv + RQ[:, None] * CRv).sum(axis=0)
+                     + 4 * U * (Q[:, None] * (cv + CRv)).sum(axis=0))  # (4, T)
+        out["RN"] = np.ascontiguousarray(RN.T)
         # a static colour bound: D = sum_i lambda_i / w_i and N = sum_i lambda_i c_i / w_i are
         # affine in the pixel centre, so over the pixel range D is smallest and |N| largest at
         # a corner; with D >= Dlow > 0 there, |c| <= Cmax = Nmax / Dlow and
         # |c_float - c_exact| <= (RN + Cmax RD) / (Dlow - RD) + u Cmax
-        iwv = s.inv_w
-        Dc = (lam_all * iwv[:, None, :]).sum(axis=2)  # (T, 4 corners)
-        Nc = np.einsum("tki,tic->tkc", lam_all * iwv[:, None, :], s.colors)  # (T, 4, 4)
-        RD = inflate(RQ.sum(axis=1) + 3 * U * (Q * (iw + IR)).sum(axis=1) + 3 * U * np.abs(Dc).max(axis=1))
-        Dlow = (Dc.min(axis=1) - 2 * RD) * (1 - 2.0 ** -40)
-        Nmax = np.abs(Nc).max(axis=1) * (1 + 8 * U) + RN  # (T, 4)
-        Cmax = Nmax / np.where(Dlow > 0, Dlow, np.nan)[:, None]
-        RC = inflate(((RN + Cmax * RD[:, None]) / np.where(Dlow > 0, Dlow, np.nan)[:, None] + 2 * U * Cmax).max(axis=1))
+        lq = lam_all * iwv  # (4 corners, 3, T)
+        Dc = lq.sum(axis=1)  # (4 corners, T)
+        Nc = (lq[:, :, None] * cols).sum(axis=1)  # (4 corners, 4 channels, T)
+        RD = inflate(RQ.sum(axis=0) + 3 * U * (Q * (iw + IRv)).sum(axis=0) + 3 * U * np.abs(Dc).max(axis=0))
+        Dlow = (Dc.min(axis=0) - 2 * RD) * (1 - 2.0 ** -40)
+        Nmax = np.abs(Nc).max(axis=0) * (1 + 8 * U) + RN  # (4, T)
+        Dpos = np.where(Dlow > 0, Dlow, np.nan)
+        Cmax = Nmax / Dpos
+        RC = inflate(((RN + Cmax * RD) / Dpos + 2 * U * Cmax).max(axis=0))
         out["RC"] = np.where(np.isfinite(RC) & (Dlow > 0), RC, np.inf)
     # channels equal (and exact: no radius) at the three vertices, and their exact RGBA8 value
-    const = (s.colors[:, 0] == s.colors[:, 1]) & (s.colors[:, 1] == s.colors[:, 2]) & (CR == 0).all(axis=1)
-    out["const"] = const
-    out["const_q"] = quantize_exact(s.colors[:, 0], const)
+    const = (cols[0] == cols[1]) & (cols[1] == cols[2]) & (CRv == 0).all(axis=0)  # (4, T)
+    out["const"] = np.ascontiguousarray(const.T)
+    out["const_q"] = np.ascontiguousarray(quantize_exact(cols[0], const).T)
     return out
+
+
+def _vertex_major(a: np.ndarray) -> np.ndarray:
+    """(T, 3, ...) per-triangle values as a contiguous (3, ..., T) array: the triangles last."""
+    return np.ascontiguousarray(np.moveaxis(a, 0, -1))
 
 
 def _rows_all(b: np.ndarray) -> np.ndarray:
