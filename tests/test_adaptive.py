@@ -146,6 +146,30 @@ def test_certain_round_only_when_every_value_rounds_alike(t: float, rt: float):
             assert round(x) == k
 
 
+def test_certain_round_in_place_equals_its_formula():
+    """certain_round computes |t - floor t - 0.5| > rt + 4u|t| + TINY in two buffers; with a
+    radius that broadcasts or is of another dtype it must still give the formula's values (and
+    not cast a float64 radius into a float32 buffer)."""
+    rng = np.random.default_rng(3)
+    for dt in (np.float64, np.float32):
+        for _ in range(40):
+            n = int(rng.integers(1, 40))
+            t = (rng.integers(-600, 600, (n, 4)) / 2 + rng.choice([0, 1e-12, 1e-6, -1e-9, 0.3], (n, 4))).astype(dt)
+            t[rng.random((n, 4)) < 0.05] = np.nan
+            for rt in (rng.random((n, 4)) * 1e-6, rng.random((n, 1)) * 1e-3, 1e-9,
+                       (rng.random((n, 4)) * 1e-4).astype(np.float32)):
+                with np.errstate(invalid="ignore"):
+                    fr = t - np.floor(t)
+                    want = np.abs(fr - 0.5) > rt + 4 * balls.U * np.abs(t) + balls.TINY
+                got = balls.certain_round(t, rt)
+                assert got.shape == want.shape and (got == want).all()
+    # a float64 radius just short of the float32 distance to the half: rounding the sum to
+    # float32 would make it equal, and the answer False
+    t = np.full(3, 0.25, np.float32)
+    rt = np.full(3, 0.25 - 4 * balls.U * 0.25 - balls.TINY - 1e-12)
+    assert balls.certain_round(t, rt).all()
+
+
 def test_depth_fallbacks_by_the_plane_equal_exact():
     """Depths the float bound cannot settle are found exactly from the primitive's plane
     (AdaptiveTriangles.plane_depth) instead of clipping it exactly: the frames are still the

@@ -83,9 +83,20 @@ def certified_outcodes(cv: np.ndarray, cr: np.ndarray) -> tuple[np.ndarray, np.n
 
 def certain_round(t: np.ndarray, rt: np.ndarray) -> np.ndarray:
     """round-half-even of every value within rt of t is rint(t): no half-integer in [t - rt, t + rt]."""
-    with np.errstate(invalid="ignore"):
-        fr = t - np.floor(t)
-        return np.asarray(np.abs(fr - 0.5) > rt + 4 * U * np.abs(t) + TINY, dtype=bool)
+    with np.errstate(invalid="ignore"):  # the same operations as |t - floor t - 0.5| > rt + 4u|t| + TINY,
+        t = np.asarray(t)  # in two buffers where the shapes and dtypes allow (large temporaries cost)
+        fr = np.floor(t)
+        np.subtract(t, fr, out=fr)
+        fr -= 0.5
+        np.abs(fr, out=fr)
+        b = np.abs(t)
+        b *= 4 * U
+        if np.shape(rt) == b.shape and np.result_type(rt, b) == b.dtype:
+            np.add(rt, b, out=b)
+        else:
+            b = rt + b
+        b += TINY
+        return np.asarray(fr > b, dtype=bool)
 
 
 def certain_depth(z: np.ndarray, rz: np.ndarray, fmt: str) -> tuple[np.ndarray, np.ndarray]:
