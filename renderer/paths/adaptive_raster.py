@@ -191,25 +191,23 @@ class FloatRaster:
             return self._flat_q[self.rank[sub[t]]]
         c = sh.color(sel)
         with np.errstate(all="ignore"):
-            rc = np.take(bounds["RC"], t)  # the triangle's static bound (valid over its whole pixel range)
+            tt = np.clip(c, 0.0, 1.0) * 255
+            # first bound: the triangle's static bound (valid over its whole pixel range)
+            rc = np.take(bounds["RC"], t)
+            r = U * tt
+            rc255 = rc * 255
+            for ch in range(4):  # rc 255 + U tt, a column at a time (a broadcast over 4 is slow)
+                np.add(rc255, r[:, ch], out=r[:, ch])
+            sure_ch = certain_round(tt, inflate(r))
+            out = np.rint(np.where(np.isfinite(tt), tt, 0)).astype(np.uint8)  # integers in [0, 255]: exact
             # a channel equal at the three vertices is that value exactly, wherever sum q_i != 0
             # (certain when the static bound exists: it needs the denominator's lower bound > 0)
             cm, cq = np.take(bounds["const"], t, axis=0), np.take(bounds["const_q"], t, axis=0)  # (rows: take)
             finite = np.isfinite(rc)
             use = cm if finite.all() else cm & finite[:, None]
-            out, sure_ch = cq.copy(), use.copy()
-            rc255 = rc * 255
-            for ch in range(4):  # a channel at a time: contiguous arrays, and none for a channel
-                u = use[:, ch]   # that the constant rule settles at every fragment (alpha, mostly)
-                if u.all():
-                    continue
-                tt = np.clip(c[:, ch], 0.0, 1.0) * 255
-                r = U * tt
-                np.add(rc255, r, out=r)  # first bound: rc 255 + U tt
-                sure_c = certain_round(tt, inflate(r))
-                q = np.rint(np.where(np.isfinite(tt), tt, 0)).astype(np.uint8)  # integers in [0, 255]: exact
-                out[:, ch] = np.where(u, cq[:, ch], q) if u.any() else q
-                sure_ch[:, ch] = sure_c | u
+            if use.any():
+                out = np.where(use, cq, out)
+                sure_ch |= use
             sure = _rows_all(sure_ch)
         todo = np.nonzero(~sure)[0]
         if len(todo):  # second bound: from this fragment's own denominator
@@ -222,11 +220,10 @@ class FloatRaster:
             RD = inflate(RQ.sum(axis=1) + 3 * U * (np.abs(q[0]) + np.abs(q[1]) + np.abs(q[2])))
             ct = c[todo]
             with np.errstate(all="ignore"):
-                tt = np.clip(ct, 0.0, 1.0) * 255
                 den = (np.abs(D) - RD) * (1 - 2.0 ** -40)
                 rc2 = inflate((RN + (np.abs(ct) + 2.0) * RD[:, None]) / np.where(den > 0, den, np.nan)[:, None]
                          + U * np.abs(ct))
-                sure2 = (certain_round(tt, inflate(rc2 * 255 + U * tt)) & (rc2 < 1)).all(axis=1) & (den > 0)
+                sure2 = (certain_round(tt[todo], inflate(rc2 * 255 + U * tt[todo])) & (rc2 < 1)).all(axis=1) & (den > 0)
             sure[todo] = sure2
         for qi in np.nonzero(~sure)[0]:
             self.stats["adaptive_exact_colors"] += 1
