@@ -211,19 +211,22 @@ class FloatRaster:
             sure = _rows_all(sure_ch)
         todo = np.nonzero(~sure)[0]
         if len(todo):  # second bound: from this fragment's own denominator
+            # channel-major, (4, n): the per-fragment RD and den broadcast along the fragments
+            # (the same operations on the same operands as with (n, 4) rows)
             tq = t[todo]
             lam = sh.lam(sel[todo])
             iw = s.inv_w[tq]
-            RQ, RN = bounds["RQ"][tq], bounds["RN"][tq]
+            RQ, RN = np.take(bounds["RQ"], tq, axis=1), np.take(bounds["RN"], tq, axis=1)
             q = [lam[i] * iw[:, i] for i in range(3)]
             D = q[0] + q[1] + q[2]
-            RD = inflate(RQ.sum(axis=1) + 3 * U * (np.abs(q[0]) + np.abs(q[1]) + np.abs(q[2])))
-            ct = c[todo]
+            RD = inflate(RQ.sum(axis=0) + 3 * U * (np.abs(q[0]) + np.abs(q[1]) + np.abs(q[2])))
+            ct = np.ascontiguousarray(c[todo].T)
+            tc = np.ascontiguousarray(tt[todo].T)
             with np.errstate(all="ignore"):
                 den = (np.abs(D) - RD) * (1 - 2.0 ** -40)
-                rc2 = inflate((RN + (np.abs(ct) + 2.0) * RD[:, None]) / np.where(den > 0, den, np.nan)[:, None]
-                         + U * np.abs(ct))
-                sure2 = (certain_round(tt[todo], inflate(rc2 * 255 + U * tt[todo])) & (rc2 < 1)).all(axis=1) & (den > 0)
+                act = np.abs(ct)
+                rc2 = inflate((RN + (act + 2.0) * RD) / np.where(den > 0, den, np.nan) + U * act)
+                sure2 = (certain_round(tc, inflate(rc2 * 255 + U * tc)) & (rc2 < 1)).all(axis=0) & (den > 0)
             sure[todo] = sure2
         for qi in np.nonzero(~sure)[0]:
             self.stats["adaptive_exact_colors"] += 1
@@ -242,8 +245,9 @@ def _static_bounds(s: Any, XR: np.ndarray, IR: np.ndarray, CR: np.ndarray, opts:
 
     rE (T, 3)  |E_float - E_exact| of each coverage edge function (unsnapped coordinates)
     RZ (T,)    |z_float - z_exact|
-    RQ (T, 3)  |q_i float - q_i exact|, q_i = lambda_i / w_i
-    RN (T, 4)  |N float - N exact|, N = sum_i q_i c_i per channel
+    RQ (3, T)  |q_i float - q_i exact|, q_i = lambda_i / w_i (vertex-major, as its user reads it)
+    RN (4, T)  |N float - N exact|, N = sum_i q_i c_i per channel (channel-major)
+    RC (T,)    |c float - c exact| of every channel at every pixel of the range (inf: no bound)
 
     The barycentric lambda_i = E'_i / a2 are affine in the pixel centre, so their largest
     magnitude over the pixel range is at a corner of it (Lmax, padded by 1)."""
@@ -308,13 +312,13 @@ def _static_bounds(s: Any, XR: np.ndarray, IR: np.ndarray, CR: np.ndarray, opts:
         iwv, IRv = _vertex_major(s.inv_w), _vertex_major(IR)
         iw = np.abs(iwv)
         RQ = inflate(RL * iw + Lmax * IRv + RL * IRv + U * Lmax * (iw + IRv))
-        out["RQ"] = np.ascontiguousarray(RQ.T)
+        out["RQ"] = RQ
         Q = Lmax * (iw + IRv) + RL
         cols, CRv = _vertex_major(s.colors), _vertex_major(CR)  # (3, 4, T)
         cv = np.abs(cols)
         RN = inflate((RQ[:, None] * cv + Q[:, None] * CRv + RQ[:, None] * CRv).sum(axis=0)
                      + 4 * U * (Q[:, None] * (cv + CRv)).sum(axis=0))  # (4, T)
-        out["RN"] = np.ascontiguousarray(RN.T)
+        out["RN"] = RN
         # a static colour bound: D = sum_i lambda_i / w_i and N = sum_i lambda_i c_i / w_i are
         # affine in the pixel centre, so over the pixel range D is smallest and |N| largest at
         # a corner; with D >= Dlow > 0 there, |c| <= Cmax = Nmax / Dlow and
