@@ -168,6 +168,13 @@ def test_certain_round_in_place_equals_its_formula():
     t = np.full(3, 0.25, np.float32)
     rt = np.full(3, 0.25 - 4 * balls.U * 0.25 - balls.TINY - 1e-12)
     assert balls.certain_round(t, rt).all()
+    # scalars, 0-d arrays and integers, as the formula takes them
+    for t, rt in ((2.3, 0.1), (np.float64(2.5), 1e-9), (np.array(0.75), np.array(0.2)),
+                  (np.float32(-1.5), 0.0), (np.array([2, 3, -7]), 0.4), (7, 0.6)):
+        fr = t - np.floor(t)
+        want = np.abs(fr - 0.5) > rt + 4 * balls.U * np.abs(t) + balls.TINY
+        got = balls.certain_round(t, rt)
+        assert got.shape == np.shape(want) and (got == want).all(), (t, rt)
 
 
 def test_depth_fallbacks_by_the_plane_equal_exact():

@@ -85,11 +85,13 @@ def certain_round(t: np.ndarray, rt: np.ndarray) -> np.ndarray:
     """round-half-even of every value within rt of t is rint(t): no half-integer in [t - rt, t + rt]."""
     with np.errstate(invalid="ignore"):  # the same operations as |t - floor t - 0.5| > rt + 4u|t| + TINY,
         t = np.asarray(t)  # in two buffers where the shapes and dtypes allow (large temporaries cost)
-        fr = np.floor(t)
+        if t.dtype.kind != "f":  # integers: the formula's arithmetic is float64 (floor's type)
+            t = t.astype(np.float64)
+        fr = np.floor(t, out=np.empty_like(t))  # buffers given: arrays even for a 0-d t
         np.subtract(t, fr, out=fr)
         fr -= 0.5
         np.abs(fr, out=fr)
-        b = np.abs(t)
+        b = np.abs(t, out=np.empty_like(t))
         b *= 4 * U
         if np.shape(rt) == b.shape and np.result_type(rt, b) == b.dtype:
             np.add(rt, b, out=b)
